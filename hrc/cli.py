@@ -1,0 +1,219 @@
+"""The ``hrc`` command line.
+
+Every user error (a bad value, a missing or malformed file) is reported as one line on stderr
+with exit code 2, never a traceback. ``--json`` prints exactly one JSON object on stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, NoReturn
+
+from hrc.errors import USER_ERRORS, UserError
+from hrc.experiments.closed_loop import LOCALIZATIONS, SimulationConfig
+from navstack.config import load_toml
+
+MAX_BELT_SPEED_M_S = 1.0
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _number(name: str, unit: str, *, low: float | None = None, high: float | None = None,
+            low_open: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite number within bounds, with a message naming unit and range."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number in {unit}, got {text!r}") from None
+        below = low is not None and (value <= low if low_open else value < low)
+        if not math.isfinite(value) or below or (high is not None and value > high):
+            lo = "" if low is None else f"{'>' if low_open else '>='} {low:g}"
+            hi = "" if high is None else f"<= {high:g}"
+            rng = " and ".join(p for p in (lo, hi) if p)
+            raise argparse.ArgumentTypeError(
+                f"expected a finite number{' ' + rng if rng else ''} in {unit}, got {text!r}")
+        return value
+    parse.__name__ = name
+    return parse
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--compensation", action=argparse.BooleanOptionalAction, default=True,
+                   help="Algorithm 1 on (default) or off (the nominal architecture)")
+    p.add_argument("--localization", choices=LOCALIZATIONS, default=None,
+                   help="pose the tracker sees: 'truth', or 'odometry' (wheel encoders only); "
+                        "default truth with compensation, odometry without")
+    p.add_argument("--seed", type=int, default=0, help="seed of the encoder noise (default 0)")
+    p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
+                   help="robot and world configuration (default: data/robots/rob_at_work_3.toml"
+                        " values, built in)")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
+    p.add_argument("--plot", type=Path, default=None, metavar="FILE.png", help="save a figure")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="hrc", description=__doc__.splitlines()[0] + " Mobile robots on "
+                     "moving-floor assembly lines, alongside people.")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    experiment = commands.add_parser("experiment", help="run one experiment on the moving floor")
+    experiments = experiment.add_subparsers(dest="experiment", required=True, parser_class=_Parser)
+
+    crossing = experiments.add_parser(
+        "crossing", help="drive straight across a belt (paper Fig. 4)",
+        description="Drive a straight path from the static floor across a 2 m belt onto the "
+                    "static floor beyond, and measure the deviation from the path and the "
+                    "wheel forces. Paper: with Algorithm 1, deviation < 4 cm at 100 mm/s.")
+    crossing.add_argument("--belt-speed", type=_number("belt speed", "m/s", low=0,
+                                                       high=MAX_BELT_SPEED_M_S),
+                          default=0.1, metavar="M_S", help="belt speed in m/s (default 0.1)")
+    crossing.add_argument("--reverse-belt", action="store_true",
+                          help="run the belt the other way (towards -x)")
+    crossing.add_argument("--speed", type=_number("speed", "m/s", low=0, high=1.2, low_open=True),
+                          default=0.3, metavar="M_S", help="robot speed along the path in m/s "
+                          "(default 0.3, at most 1.2)")
+    crossing.add_argument("--heading-deg", type=_number("heading", "deg", low=-360, high=360),
+                          default=0.0, metavar="DEG",
+                          help="robot heading relative to its path in deg (default 0)")
+    crossing.add_argument("--approach-deg", type=_number("approach", "deg", low=10, high=170),
+                          default=90.0, metavar="DEG", help="angle between the path and the "
+                          "belt's direction of travel in deg, 10-170 (default 90: straight across)")
+    crossing.add_argument("--belt-stop-at", type=_number("stop time", "s", low=0), default=None,
+                          metavar="S", help="the belt stops at this time in s (unscheduled stop)")
+    crossing.add_argument("--belt-restart-at", type=_number("restart time", "s", low=0),
+                          default=None, metavar="S",
+                          help="the belt restarts at this time in s, with the off-to-on ramp")
+    crossing.add_argument("--belt-start-ramp", type=_number("ramp", "s", low=0, high=30),
+                          default=3.0, metavar="S", help="duration of the off-to-on ramp in s "
+                          "(default 3)")
+    _add_common(crossing)
+    crossing.set_defaults(run=_run_crossing)
+
+    hold = experiments.add_parser(
+        "hold", help="hold a pose partly on a running belt (paper Figs. 6b, 7)",
+        description="Hold a pose with a fraction of the footprint on the belt, which starts "
+                    "from rest with the off-to-on ramp. Paper: mean deviation < 2 cm.")
+    hold.add_argument("--belt-speed", type=_number("belt speed", "m/s", low=0,
+                                                   high=MAX_BELT_SPEED_M_S),
+                      default=0.0789, metavar="M_S", help="belt speed in m/s (default 0.0789)")
+    hold.add_argument("--overlap", type=_number("overlap", "footprint fraction", low=0, high=1),
+                      default=0.5, metavar="FRACTION",
+                      help="fraction of the footprint's area on the belt, 0-1 (default 0.5)")
+    hold.add_argument("--heading-deg", type=_number("heading", "deg", low=-360, high=360),
+                      default=0.0, metavar="DEG",
+                      help="robot heading relative to the belt's direction in deg (default 0)")
+    hold.add_argument("--duration", type=_number("duration", "s", low=0, high=3600,
+                                                 low_open=True),
+                      default=60.0, metavar="S", help="how long to hold in s (default 60)")
+    hold.add_argument("--belt-start-ramp", type=_number("ramp", "s", low=0, high=30),
+                      default=3.0, metavar="S", help="the belt ramps from rest to speed over "
+                      "this many s from t = 0; 0 = already running (default 3)")
+    _add_common(hold)
+    hold.set_defaults(run=_run_hold)
+
+    summary = experiments.add_parser(
+        "summary", help="the moving-floor experiments end to end, with figures and a report",
+        description="Run the crossing matrix (headings x approaches, with and without "
+                    "Algorithm 1, fast and reversed belts, a stop and restart) and the holds; "
+                    "write per-run JSON, figures and summary.md to --out. A rerun resumes: "
+                    "runs already written with the same settings are not recomputed.")
+    summary.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
+                         help="output folder (default results)")
+    summary.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
+                         help="robot and world configuration")
+    summary.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    summary.set_defaults(run=_run_summary)
+    return parser
+
+
+def _load_config(path: Path | None) -> SimulationConfig:
+    if path is None:
+        return SimulationConfig()
+    return load_toml(SimulationConfig, path)
+
+
+def _run_crossing(args: argparse.Namespace) -> dict[str, Any]:
+    from hrc.experiments.crossing import CrossingSpec, run_crossing
+
+    if args.belt_restart_at is not None and args.belt_stop_at is None:
+        raise UserError("--belt-restart-at: expected --belt-stop-at as well")
+    if (args.belt_restart_at is not None and args.belt_restart_at <= args.belt_stop_at):
+        raise UserError("--belt-restart-at: expected a time after --belt-stop-at")
+    spec = CrossingSpec(belt_speed_m_s=args.belt_speed, speed_m_s=args.speed,
+                        heading_deg=args.heading_deg, approach_deg=args.approach_deg,
+                        compensation=args.compensation, localization=args.localization,
+                        seed=args.seed, reverse_belt=args.reverse_belt,
+                        belt_stop_at_s=args.belt_stop_at, belt_restart_at_s=args.belt_restart_at,
+                        belt_start_ramp_s=args.belt_start_ramp)
+    result = run_crossing(spec, _load_config(args.config))
+    if args.plot:
+        from hrc.plots import plot_crossing
+        plot_crossing([result], args.plot)
+    return result["metrics"]
+
+
+def _run_hold(args: argparse.Namespace) -> dict[str, Any]:
+    from hrc.experiments.hold import HoldSpec, run_hold
+
+    spec = HoldSpec(belt_speed_m_s=args.belt_speed, overlap=args.overlap,
+                    heading_deg=args.heading_deg, duration_s=args.duration,
+                    compensation=args.compensation, localization=args.localization,
+                    seed=args.seed, belt_start_ramp_s=args.belt_start_ramp)
+    result = run_hold(spec, _load_config(args.config))
+    if args.plot:
+        from hrc.plots import plot_hold
+        plot_hold([result], args.plot)
+    return result["metrics"]
+
+
+def _run_summary(args: argparse.Namespace) -> dict[str, Any]:
+    from hrc.experiments.summary import run_summary
+
+    return run_summary(args.out, _load_config(args.config), progress=sys.stderr)
+
+
+def _print_readable(metrics: dict[str, Any]) -> None:
+    width = max(len(k) for k in metrics)
+    for key, value in metrics.items():
+        if isinstance(value, float):
+            value = f"{value:.6g}"
+        elif isinstance(value, dict):
+            value = json.dumps(value)
+        print(f"{key:<{width}}  {value}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        metrics = args.run(args)
+    except USER_ERRORS as err:
+        print(f"hrc: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hrc: interrupted; results written so far are kept", file=sys.stderr)
+        return 130
+    if args.json:
+        print(json.dumps(metrics, default=_json_default))
+    else:
+        _print_readable(metrics)
+    return 0
+
+
+def _json_default(obj: Any) -> Any:
+    if hasattr(obj, "__dataclass_fields__"):
+        return asdict(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""One robot, closed loop: world truth -> pose source -> tracker -> controller -> motors.
+
+The robot software runs at its control rate on the simulated clock; the world steps at its
+fixed dt in between. The pose the tracker sees is chosen by ``localization``:
+
+* ``truth``    - the simulator's ground truth (ideal localization);
+* ``odometry`` - wheel odometry, which cannot see the belt: the nominal architecture.
+
+Everything is logged at every world step for metrics and figures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from hrc.world.physics import MovingFloorWorld, WorldConfig
+from navstack.config import StrictConfig, param
+from navstack.controller import ControllerConfig, SwerveController
+from navstack.geometry import FloatArray, Pose2D
+from navstack.odometry import WheelOdometry
+from navstack.robot import ROB_AT_WORK_3, SwerveGeometry
+from navstack.surface import Surface
+from navstack.tracking import PoseTracker, Reference, TrackerConfig
+
+LOCALIZATIONS = ("truth", "odometry")
+
+
+def default_localization(compensation: bool) -> str:
+    """Ground truth for the compensated robot; odometry for the nominal architecture."""
+    return "truth" if compensation else "odometry"
+
+
+@dataclass(frozen=True)
+class SimulationConfig(StrictConfig):
+    """Everything about the robot and the world that an experiment does not vary."""
+
+    control_rate_hz: float = param(100.0, gt=0.0, le=1000.0, unit="Hz")
+    geometry: SwerveGeometry = ROB_AT_WORK_3
+    world: WorldConfig = WorldConfig()
+    controller: ControllerConfig = ControllerConfig()
+    tracker: TrackerConfig = TrackerConfig()
+
+
+@dataclass
+class RunLog:
+    """Per-world-step record of a run; ``arrays`` adds what follows from it (wheel positions)."""
+
+    t_s: list[float] = field(default_factory=list)
+    pose: list[tuple[float, float, float]] = field(default_factory=list)
+    pose_estimate: list[tuple[float, float, float]] = field(default_factory=list)
+    wheel_force_w: list[FloatArray] = field(default_factory=list)
+    steer_rad: list[FloatArray] = field(default_factory=list)
+    drive_rate_rad_s: list[FloatArray] = field(default_factory=list)
+    drive_cmd_rad_s: list[FloatArray] = field(default_factory=list)
+
+    def record(self, world: MovingFloorWorld, estimate: Pose2D, drive_cmd: FloatArray) -> None:
+        pose = world.pose_w
+        self.t_s.append(world.t_s)
+        self.pose.append((pose.x, pose.y, pose.theta))
+        self.pose_estimate.append((estimate.x, estimate.y, estimate.theta))
+        self.wheel_force_w.append(world.wheel_forces_w)
+        self.steer_rad.append(world.actuators.steer_rad)
+        self.drive_rate_rad_s.append(world.actuators.drive_rate_rad_s)
+        self.drive_cmd_rad_s.append(drive_cmd)
+
+    def arrays(self, geometry: SwerveGeometry, surface: Surface) -> dict[str, np.ndarray]:
+        """The log as arrays, plus wheel positions in W and which wheels were on a belt."""
+        out = {name: np.asarray(values) for name, values in vars(self).items()}
+        out["wheel_xy_w"] = points_in_world(out["pose"], geometry.wheel_xy_m)
+        out["wheel_on_belt"] = surface.on_belt(out["wheel_xy_w"])
+        footprint = points_in_world(out["pose"], geometry.footprint_r)
+        out["footprint_on_belt"] = surface.on_belt(footprint).any(axis=1)
+        return out
+
+
+def with_compensation(config: SimulationConfig, enabled: bool) -> SimulationConfig:
+    """The same configuration with Algorithm 1 switched on or off."""
+    comp = replace(config.controller.compensation, enabled=enabled)
+    return replace(config, controller=replace(config.controller, compensation=comp))
+
+
+def points_in_world(poses: np.ndarray, points_r: np.ndarray) -> np.ndarray:
+    """Robot-frame points at each pose (N, 3) in W: shape (N, K, 2)."""
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    x, y = points_r[None, :, 0], points_r[None, :, 1]
+    return np.stack((c * x - s * y + poses[:, :1], s * x + c * y + poses[:, 1:2]), axis=-1)
+
+
+def simulate(reference: Reference, surface: Surface, initial_pose_w: Pose2D,
+             duration_s: float, config: SimulationConfig, localization: str,
+             rng: np.random.Generator,
+             initial_steer_rad: FloatArray | None = None) -> dict[str, np.ndarray]:
+    """Run the closed loop for ``duration_s`` and return the log as arrays."""
+    if localization not in LOCALIZATIONS:
+        raise ValueError(f"localization: expected one of {LOCALIZATIONS}, got {localization!r}")
+    world = MovingFloorWorld(config.world, config.geometry, surface, initial_pose_w, rng,
+                             initial_steer_rad)
+    controller = SwerveController(config.geometry, config.controller, surface)
+    tracker = PoseTracker(reference, config.tracker)
+    odometry = WheelOdometry(config.geometry, initial_pose_w)
+    controller.reset(world.measure_wheels())
+    control_period_s = 1.0 / config.control_rate_hz
+    steps = int(round(duration_s / config.world.dt_s))
+    log = RunLog()
+    next_control_s = 0.0
+    commands = None
+    estimate = initial_pose_w
+    for _ in range(steps):
+        t = world.t_s
+        if t + 1e-9 >= next_control_s:
+            wheels = world.measure_wheels()
+            odom_pose = odometry.update(t, wheels)
+            estimate = world.pose_w if localization == "truth" else odom_pose
+            twist_r = tracker.twist_command(t, estimate)
+            commands = controller.command(t, estimate, twist_r, wheels, control_period_s)
+            next_control_s += control_period_s
+        assert commands is not None
+        world.step(commands.steer_rate_rad_s, commands.drive_rate_rad_s)
+        log.record(world, estimate, commands.drive_rate_rad_s)
+    return log.arrays(config.geometry, surface)

@@ -1,0 +1,212 @@
+"""The moving-floor experiments end to end: the crossing matrix, belt variants and holds.
+
+Each run is written as it finishes (``runs/NAME.json`` with its spec and metrics, and
+``runs/NAME.npz`` with its log), atomically; a rerun with the same settings reads them back
+instead of recomputing. Then the figures and ``summary.md`` (our figures beside the paper's)
+are written from the stored runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from hrc.experiments.closed_loop import SimulationConfig
+from hrc.experiments.crossing import CrossingSpec, crossing_path, run_crossing
+from hrc.experiments.hold import HoldSpec, pose_with_overlap, run_hold
+from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz
+
+HEADINGS_DEG = (0.0, 30.0, 45.0, 90.0, 135.0, 180.0)
+APPROACHES_DEG = (90.0, 60.0)
+HOLD_OVERLAPS = (0.0, 0.25, 0.5, 0.75, 1.0)
+PAPER_CROSSING_MAX_DEVIATION_M = 0.04
+PAPER_HOLD_MEAN_DEVIATION_M = 0.02
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    name: str
+    spec: CrossingSpec | HoldSpec
+
+
+def planned_runs() -> list[PlannedRun]:
+    runs = []
+    for approach in APPROACHES_DEG:
+        for heading in HEADINGS_DEG:
+            for comp in (True, False):
+                tag = "alg1" if comp else "nominal"
+                runs.append(PlannedRun(f"crossing_a{approach:g}_h{heading:g}_{tag}", CrossingSpec(
+                    heading_deg=heading, approach_deg=approach, compensation=comp)))
+    runs += [
+        PlannedRun("crossing_belt0.2_alg1", CrossingSpec(belt_speed_m_s=0.2)),
+        PlannedRun("crossing_belt0.2_nominal", CrossingSpec(belt_speed_m_s=0.2,
+                                                            compensation=False)),
+        PlannedRun("crossing_reversed_alg1", CrossingSpec(reverse_belt=True)),
+        PlannedRun("crossing_stop_restart_alg1", CrossingSpec(belt_stop_at_s=5.0,
+                                                              belt_restart_at_s=8.0)),
+    ]
+    for overlap in HOLD_OVERLAPS:
+        runs.append(PlannedRun(f"hold_o{overlap:g}_alg1", HoldSpec(overlap=overlap)))
+    runs.append(PlannedRun("hold_o0.5_nominal", HoldSpec(overlap=0.5, compensation=False)))
+    return runs
+
+
+def _fingerprint(spec: Any, config: SimulationConfig) -> str:
+    text = json.dumps({"spec": asdict(spec), "config": asdict(config)}, sort_keys=True,
+                      default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _load_stored(folder: Path, run: PlannedRun, fingerprint: str) -> dict | None:
+    meta, arrays = folder / f"{run.name}.json", folder / f"{run.name}.npz"
+    if not (meta.exists() and arrays.exists()):
+        return None
+    stored = json.loads(meta.read_text())
+    if stored.get("fingerprint") != fingerprint:
+        return None
+    with np.load(arrays) as data:
+        log = {k: data[k] for k in data.files}
+    return {"metrics": stored["metrics"], "log": log}
+
+
+def _execute(run: PlannedRun, config: SimulationConfig) -> dict:
+    if isinstance(run.spec, CrossingSpec):
+        return run_crossing(run.spec, config)
+    return run_hold(run.spec, config)
+
+
+def _attach_geometry(run: PlannedRun, result: dict, config: SimulationConfig) -> dict:
+    """Re-derive what figures need beside the log (the path, the held pose)."""
+    if isinstance(run.spec, CrossingSpec):
+        result["path"] = crossing_path(run.spec)
+    else:
+        result["pose"] = pose_with_overlap(config.geometry, run.spec.overlap,
+                                           np.radians(run.spec.heading_deg))
+    return result
+
+
+def run_all(out: Path, config: SimulationConfig, progress: TextIO | None) -> dict[str, dict]:
+    folder = out / "runs"
+    results: dict[str, dict] = {}
+    plan = planned_runs()
+    for k, run in enumerate(plan, 1):
+        fingerprint = _fingerprint(run.spec, config)
+        result = _load_stored(folder, run, fingerprint)
+        started = time.perf_counter()
+        if result is None:
+            result = _execute(run, config)
+            atomic_write_npz(folder / f"{run.name}.npz", result["log"])
+            atomic_write_json(folder / f"{run.name}.json", {
+                "name": run.name, "fingerprint": fingerprint, "spec": asdict(run.spec),
+                "metrics": result["metrics"]})
+            status = f"{time.perf_counter() - started:.1f} s"
+        else:
+            status = "stored"
+        if progress is not None:
+            print(f"[{k}/{len(plan)}] {run.name}: {status}", file=progress, flush=True)
+        results[run.name] = _attach_geometry(run, result, config)
+    return results
+
+
+def run_summary(out: Path, config: SimulationConfig, progress: TextIO | None = None) -> dict:
+    from hrc.plots import plot_crossing, plot_crossing_matrix, plot_hold
+
+    results = run_all(out, config, progress)
+    plot_crossing([results["crossing_a90_h0_alg1"], results["crossing_a90_h0_nominal"]],
+                  out / "crossing.png")
+    plot_hold([results["hold_o0.5_alg1"], results["hold_o0.5_nominal"]], out / "hold.png")
+    plot_crossing_matrix({n: r["metrics"] for n, r in results.items()}, HEADINGS_DEG,
+                         APPROACHES_DEG, out / "crossing_matrix.png")
+    report = summarise({name: r["metrics"] for name, r in results.items()})
+    atomic_write_bytes(out / "summary.md", render_markdown(report).encode())
+    atomic_write_json(out / "summary.json", report)
+    return report
+
+
+def summarise(metrics: dict[str, dict]) -> dict:
+    """The figures that matter, and each acceptance check of the moving-floor issue."""
+    matrix = []
+    for approach in APPROACHES_DEG:
+        for heading in HEADINGS_DEG:
+            alg1 = metrics[f"crossing_a{approach:g}_h{heading:g}_alg1"]
+            nominal = metrics[f"crossing_a{approach:g}_h{heading:g}_nominal"]
+            matrix.append({
+                "approach_deg": approach, "heading_deg": heading,
+                "alg1_max_deviation_m": alg1["max_deviation_m"],
+                "nominal_final_deviation_m": nominal["final_deviation_m"],
+                "alg1_transition_force_n": alg1["transition_peak_wheel_force_n"],
+                "nominal_transition_force_n": nominal["transition_peak_wheel_force_n"],
+                "force_ratio": alg1["transition_peak_wheel_force_n"]
+                / nominal["transition_peak_wheel_force_n"]})
+    variants = {name: metrics[name] for name in ("crossing_belt0.2_alg1", "crossing_reversed_alg1",
+                                                 "crossing_stop_restart_alg1")}
+    holds = {name: m for name, m in metrics.items() if name.startswith("hold_")}
+    hold = metrics["hold_o0.5_alg1"]
+    checks = {
+        "crossing_alg1_max_deviation_below_0.04_m": all(
+            r["alg1_max_deviation_m"] < PAPER_CROSSING_MAX_DEVIATION_M for r in matrix),
+        "crossing_alg1_max_deviation_below_0.01_m": all(
+            r["alg1_max_deviation_m"] < 0.01 for r in matrix),
+        "crossing_nominal_final_deviation_above_0.2_m": all(
+            r["nominal_final_deviation_m"] > 0.2 for r in matrix),
+        "transition_force_ratio_at_most_0.2": all(r["force_ratio"] <= 0.2 for r in matrix),
+        "hold_mean_deviation_below_0.02_m": hold["mean_deviation_m"] < PAPER_HOLD_MEAN_DEVIATION_M,
+        "hold_mean_deviation_below_0.005_m": hold["mean_deviation_m"] < 0.005,
+        "belt_variants_below_0.04_m": all(
+            v["max_deviation_m"] < PAPER_CROSSING_MAX_DEVIATION_M for v in variants.values()),
+    }
+    return {"checks": checks, "crossing_matrix": matrix, "variants": variants, "holds": holds}
+
+
+def render_markdown(report: dict) -> str:
+    matrix, holds, variants = report["crossing_matrix"], report["holds"], report["variants"]
+    worst = max(r["alg1_max_deviation_m"] for r in matrix)
+    least_drift = min(r["nominal_final_deviation_m"] for r in matrix)
+    worst_ratio = max(r["force_ratio"] for r in matrix)
+    hold, nominal_hold = holds["hold_o0.5_alg1"], holds["hold_o0.5_nominal"]
+    lines = [
+        "# Moving floor: crossing and holding on a conveyor belt", "",
+        "| what | paper | ours |", "| --- | --- | --- |",
+        f"| Algorithm 1 crossing a 100 mm/s belt, worst max deviation over 12 cases "
+        f"| < 4 cm (Fig. 4) | {100 * worst:.3f} cm |",
+        f"| nominal controller crossing, smallest final deviation over 12 cases "
+        f"| continuously deviates | {least_drift:.2f} m |",
+        f"| transition wheel force, Algorithm 1 / nominal, worst case | (torque warning) "
+        f"| {worst_ratio:.2f} |",
+        f"| hold, overlap 0.5, 78.9 mm/s, 60 s, mean deviation | < 2 cm (Figs. 6b, 7) "
+        f"| {100 * hold['mean_deviation_m']:.4f} cm |",
+        f"| hold, nominal: mean deviation, mean wheel force | - "
+        f"| {nominal_hold['mean_deviation_m']:.2f} m, {nominal_hold['mean_wheel_force_n']:.0f} N |",
+        "", "## Checks", "",
+    ]
+    lines += [f"- [{'x' if ok else ' '}] {name}" for name, ok in report["checks"].items()]
+    lines += ["", "## Crossing matrix (belt 0.1 m/s, robot 0.3 m/s)", "",
+              "| approach deg | heading deg | Alg. 1 max dev mm | nominal final dev m "
+              "| transition force Alg. 1 N | nominal N | ratio |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines += [f"| {r['approach_deg']:g} | {r['heading_deg']:g} | {1000 * r['alg1_max_deviation_m']:.3f} "
+              f"| {r['nominal_final_deviation_m']:.3f} | {r['alg1_transition_force_n']:.1f} "
+              f"| {r['nominal_transition_force_n']:.1f} | {r['force_ratio']:.3f} |" for r in matrix]
+    lines += ["", "## Belt variants (Algorithm 1)", "",
+              "| run | max dev mm | transition force N |", "| --- | --- | --- |"]
+    lines += [f"| {name} | {1000 * m['max_deviation_m']:.3f} | "
+              f"{m['transition_peak_wheel_force_n']:.1f} |" for name, m in variants.items()]
+    lines += ["", "## Holds (belt 78.9 mm/s, 60 s)", "",
+              "| run | overlap | mean dev mm | max dev mm | peak force N "
+              "| mean drive cmd on belt rad/s | off belt rad/s |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
+    for name, m in holds.items():
+        on, off = m["mean_abs_drive_cmd_on_belt_rad_s"], m["mean_abs_drive_cmd_off_belt_rad_s"]
+        lines.append(f"| {name} | {m['overlap']:.2f} | {1000 * m['mean_deviation_m']:.3f} "
+                     f"| {1000 * m['max_deviation_m']:.3f} | {m['peak_wheel_force_n']:.1f} "
+                     f"| {'-' if on is None else f'{on:.3f}'} "
+                     f"| {'-' if off is None else f'{off:.4f}'} |")
+    lines += ["", "Figures: `crossing.png` (Fig. 4), `hold.png` (Fig. 7), "
+              "`crossing_matrix.png`.", ""]
+    return "\n".join(lines)

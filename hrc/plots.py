@@ -1,0 +1,104 @@
+"""Figures for the experiments. Plotting lives here, never inside an algorithm."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from hrc.experiments.crossing import path_deviation_m  # noqa: E402
+from navstack.robot import WHEEL_NAMES  # noqa: E402
+
+
+def _shade(ax: plt.Axes, t: np.ndarray, mask: np.ndarray, label: str) -> None:
+    """Shade the time spans where mask is true."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(int), [0]))))
+    for k, (start, stop) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
+        ax.axvspan(t[start], t[stop - 1], color="tab:orange", alpha=0.15,
+                   label=label if k == 0 else None)
+
+
+def plot_crossing(runs: list[dict], path: str | Path) -> None:
+    """Deviation from the path and wheel forces over time, belt crossing shaded (Fig. 4)."""
+    fig, (ax_dev, ax_force) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for run in runs:
+        log, m = run["log"], run["metrics"]
+        label = "Algorithm 1" if m["compensation"] else "nominal (odometry)"
+        ax_dev.plot(log["t_s"], 100 * path_deviation_m(log["pose"][:, :2], run["path"]),
+                    label=label)
+        ax_force.plot(log["t_s"], np.linalg.norm(log["wheel_force_w"], axis=2).max(axis=1),
+                      label=label)
+    first = runs[0]["log"]
+    _shade(ax_dev, first["t_s"], first["footprint_on_belt"], "on the belt")
+    ax_dev.axhline(4.0, color="k", ls=":", lw=1, label="paper: < 4 cm")
+    ax_dev.set_ylabel("deviation from path [cm]")
+    ax_dev.set_yscale("symlog", linthresh=0.1)
+    ax_dev.legend(loc="upper left")
+    m0 = runs[0]["metrics"]
+    ax_dev.set_title(f"Crossing a {m0['belt_speed_m_s'] * 1000:.0f} mm/s belt at "
+                     f"{m0['speed_m_s']:.2f} m/s, heading {m0['heading_deg']:g} deg, "
+                     f"approach {m0['approach_deg']:g} deg")
+    ax_force.set_ylabel("largest wheel force [N]")
+    ax_force.set_xlabel("time [s]")
+    ax_force.legend(loc="upper left")
+    _save(fig, path)
+
+
+def plot_hold(runs: list[dict], path: str | Path) -> None:
+    """Wheel drive commands and pose deviation while holding partly on the belt (Fig. 7)."""
+    fig, axes = plt.subplots(len(runs) + 1, 1, figsize=(8, 2.6 * (len(runs) + 1)), sharex=True)
+    for ax, run in zip(axes, runs, strict=False):
+        log, m = run["log"], run["metrics"]
+        for i, name in enumerate(WHEEL_NAMES):
+            on = " (on belt)" if log["wheel_on_belt"][0, i] else ""
+            ax.plot(log["t_s"], log["drive_cmd_rad_s"][:, i], label=f"{name}{on}")
+        title = "Algorithm 1" if m["compensation"] else "nominal (odometry)"
+        ax.set_title(f"{title}: drive-rate commands, overlap {m['overlap']:.2f}, "
+                     f"belt {m['belt_speed_m_s'] * 1000:.1f} mm/s")
+        ax.set_ylabel("drive cmd [rad/s]")
+        ax.legend(loc="right", fontsize=8)
+    ax_dev = axes[-1]
+    for run in runs:
+        log = run["log"]
+        label = "Algorithm 1" if run["metrics"]["compensation"] else "nominal (odometry)"
+        deviation = np.linalg.norm(log["pose"][:, :2] - run["pose"].position, axis=1)
+        ax_dev.plot(log["t_s"], 100 * deviation, label=label)
+    ax_dev.axhline(2.0, color="k", ls=":", lw=1, label="paper: mean < 2 cm")
+    ax_dev.set_yscale("symlog", linthresh=0.1)
+    ax_dev.set_ylabel("deviation from pose [cm]")
+    ax_dev.set_xlabel("time [s]")
+    ax_dev.legend(loc="upper left")
+    _save(fig, path)
+
+
+def _save(fig: plt.Figure, path: str | Path) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_crossing_matrix(metrics: dict[str, dict], headings_deg: tuple[float, ...],
+                         approaches_deg: tuple[float, ...], path: str | Path) -> None:
+    """Max deviation per heading and approach, Algorithm 1 against nominal (log scale)."""
+    fig, ax = plt.subplots(figsize=(8, 4))
+    x = np.arange(len(headings_deg))
+    width = 0.2
+    for k, approach in enumerate(approaches_deg):
+        for j, tag in enumerate(("alg1", "nominal")):
+            values = [metrics[f"crossing_a{approach:g}_h{h:g}_{tag}"]["max_deviation_m"]
+                      for h in headings_deg]
+            label = f"{'Algorithm 1' if tag == 'alg1' else 'nominal'}, approach {approach:g} deg"
+            ax.bar(x + (2 * k + j - 1.5) * width, 100 * np.asarray(values), width, label=label)
+    ax.axhline(4.0, color="k", ls=":", lw=1, label="paper: < 4 cm")
+    ax.set_yscale("log")
+    ax.set_xticks(x, [f"{h:g}" for h in headings_deg])
+    ax.set_xlabel("heading relative to path [deg]")
+    ax.set_ylabel("max deviation [cm]")
+    ax.legend(fontsize=8)
+    _save(fig, path)

@@ -1,0 +1,1 @@
+"""The simulated workstation: rigid-body physics, tyres, actuators and sensors."""

@@ -1,0 +1,45 @@
+"""Tyre-floor contact: force from the slip between the wheel and the floor under it.
+
+pymunk is 2-D and sees the floor from above, so floor friction is not a pymunk contact. For
+each wheel we compute the slip velocity at its contact patch (in W, m/s)::
+
+    s_i = v_body(p_i) - (v_floor(p_i) + v_roll,i)
+
+where v_body(p_i) = v + omega x (p_i - c) is the chassis velocity at the steering axis,
+v_floor the mean surface velocity over the contact patch (the belt moves under the wheels; a
+patch on an edge sees part of each side) and v_roll = R(theta) r_w theta_dot (cos psi, sin psi)
+the wheel's own rolling velocity. The horizontal contact force is linear in slip and
+saturates at the friction limit (a regularised Coulomb law)::
+
+    F_i = -C s_i                  if |C s_i| <= mu N_i
+        = -mu N_i s_i / |s_i|     otherwise
+
+|F_i| is what loads the wheel's drive and steering motors: the paper's "torque at the wheels".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from navstack.config import StrictConfig, param
+from navstack.geometry import FloatArray
+
+
+@dataclass(frozen=True)
+class TyreConfig(StrictConfig):
+    slip_stiffness_n_s_m: float = param(2500.0, gt=0.0, unit="N/(m/s)",
+                                        doc="force per slip velocity in the linear region")
+    friction_coefficient: float = param(0.8, gt=0.0, le=2.0, doc="tyre-floor friction")
+    contact_patch_length_m: float = param(0.03, ge=0.0, le=0.2, unit="m")
+    patch_samples: int = param(7, ge=1, le=64, doc="points averaged along the patch")
+
+
+def tyre_forces(slip_w: FloatArray, normal_load_n: FloatArray, config: TyreConfig) -> FloatArray:
+    """Horizontal contact force (N, in W) on the chassis at each wheel, shape (N, 2)."""
+    force = -config.slip_stiffness_n_s_m * np.asarray(slip_w, dtype=float)
+    magnitude = np.linalg.norm(force, axis=1)
+    limit = config.friction_coefficient * np.asarray(normal_load_n, dtype=float)
+    scale = np.where(magnitude > limit, limit / np.maximum(magnitude, 1e-12), 1.0)
+    return force * scale[:, None]

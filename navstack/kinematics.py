@@ -1,0 +1,117 @@
+"""Swerve-drive kinematics: body twist <-> four steered and driven wheels.
+
+Eq. 1 of Unhelkar et al. (IEEE RAM 2018): the velocity of wheel i, at r_i = (x_i, y_i) in R,
+for a body twist (v_x, v_y, omega) in R is::
+
+    v_i = (v_x - omega * y_i,  v_y + omega * x_i)
+
+A wheel velocity becomes a steering angle psi_i = atan2(v_iy, v_ix) and a drive rate
+theta_dot_i = |v_i| / r_wheel. Each velocity has two set-points, (phi, +v) and (phi + pi, -v);
+the vendor's flip rule picks the one minimising 0.6 |dpsi to the current angle| +
+0.4 |dpsi to the last target|. We keep that rule but only among set-points within 90 deg of the
+current angle, so a wheel is never asked to turn further than a quarter turn (the vendor rule
+alone asks for up to 150 deg: it prefers the far set-point when 1.2 dpsi_current + 0.8 dpsi_last < pi).
+
+The inverse, for odometry, is the least-squares solution of Eq. 1 stacked for all wheels:
+A (v_x, v_y, omega)^T = [v_1x, v_1y, ..., v_4x, v_4y]^T with rows (1, 0, -y_i), (0, 1, x_i).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from navstack.geometry import FloatArray, Twist2D, wrap_angle
+from navstack.robot import SwerveGeometry
+
+FLIP_WEIGHT_CURRENT = 0.6
+FLIP_WEIGHT_LAST_TARGET = 0.4
+
+
+@dataclass(frozen=True)
+class WheelSetpoints:
+    """Per-wheel targets: steering angle psi (rad, in R) and drive rate theta_dot (rad/s)."""
+
+    steer_rad: FloatArray
+    drive_rate_rad_s: FloatArray
+
+
+@dataclass(frozen=True)
+class WheelStates:
+    """Measured wheel states: steering angles psi (rad, in R) and drive rates (rad/s)."""
+
+    steer_rad: FloatArray
+    drive_rate_rad_s: FloatArray
+
+
+def wheel_velocities(twist_r: Twist2D, wheel_xy_m: ArrayLike) -> FloatArray:
+    """Eq. 1: velocity (m/s, in R) of each wheel's steering axis, shape (N, 2)."""
+    xy = np.asarray(wheel_xy_m, dtype=float)
+    return np.column_stack((twist_r.vx - twist_r.omega * xy[:, 1],
+                            twist_r.vy + twist_r.omega * xy[:, 0]))
+
+
+def limit_wheel_speeds(wheel_velocities_r: ArrayLike, max_speed_m_s: float) -> FloatArray:
+    """Scale all wheel velocities by one factor so none exceeds the drive-rate limit.
+
+    One common factor keeps the direction of the body motion: slower, not a different path.
+    """
+    v = np.asarray(wheel_velocities_r, dtype=float)
+    fastest = float(np.max(np.linalg.norm(v, axis=1), initial=0.0))
+    return v if fastest <= max_speed_m_s else v * (max_speed_m_s / fastest)
+
+
+def select_setpoints(wheel_velocities_r: ArrayLike, current_steer_rad: ArrayLike,
+                     last_target_rad: ArrayLike, wheel_radius_m: float,
+                     min_speed_m_s: float = 1e-4) -> WheelSetpoints:
+    """Steering angles and drive rates for wheel velocities, with the flip rule.
+
+    A wheel asked for (almost) no velocity keeps its last target angle and stops.
+    """
+    v = np.asarray(wheel_velocities_r, dtype=float)
+    current = np.asarray(current_steer_rad, dtype=float)
+    last = np.asarray(last_target_rad, dtype=float)
+    speed = np.linalg.norm(v, axis=1)
+    phi = np.arctan2(v[:, 1], v[:, 0])
+    candidates = np.stack((phi, wrap_angle(phi + np.pi)))          # (2, N)
+    signs = np.array([[1.0], [-1.0]])
+    turn = np.abs(wrap_angle(candidates - current))
+    cost = (FLIP_WEIGHT_CURRENT * turn
+            + FLIP_WEIGHT_LAST_TARGET * np.abs(wrap_angle(candidates - last)))
+    cost = np.where(turn <= 0.5 * np.pi + 1e-9, cost, np.inf)
+    choice = np.argmin(cost, axis=0)
+    columns = np.arange(len(speed))
+    steer = candidates[choice, columns]
+    rate = signs[choice, 0] * speed / wheel_radius_m
+    still = speed < min_speed_m_s
+    return WheelSetpoints(np.where(still, last, steer), np.where(still, 0.0, rate))
+
+
+def wheel_velocities_from_states(steer_rad: ArrayLike, drive_rate_rad_s: ArrayLike,
+                                 wheel_radius_m: float) -> FloatArray:
+    """Rolling velocity (m/s, in R) of each wheel from its steering angle and drive rate."""
+    steer = np.asarray(steer_rad, dtype=float)
+    speed = np.asarray(drive_rate_rad_s, dtype=float) * wheel_radius_m
+    return np.column_stack((speed * np.cos(steer), speed * np.sin(steer)))
+
+
+def _eq1_matrix(wheel_xy_m: FloatArray) -> FloatArray:
+    rows = []
+    for x, y in wheel_xy_m:
+        rows += [[1.0, 0.0, -y], [0.0, 1.0, x]]
+    return np.array(rows)
+
+
+class TwistFromWheels:
+    """Least-squares inverse of Eq. 1: four wheel states -> body twist in R."""
+
+    def __init__(self, geometry: SwerveGeometry) -> None:
+        self._pinv = np.linalg.pinv(_eq1_matrix(geometry.wheel_xy_m))
+        self._radius = geometry.wheel_radius_m
+
+    def __call__(self, steer_rad: ArrayLike, drive_rate_rad_s: ArrayLike) -> Twist2D:
+        v = wheel_velocities_from_states(steer_rad, drive_rate_rad_s, self._radius)
+        vx, vy, omega = self._pinv @ v.reshape(-1)
+        return Twist2D(float(vx), float(vy), float(omega))

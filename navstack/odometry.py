@@ -1,0 +1,41 @@
+"""Wheel odometry: integrate the body twist measured by the wheel encoders.
+
+The twist comes from the least-squares inverse of Eq. 1 (:mod:`navstack.kinematics`), and is
+integrated with the mid-point heading::
+
+    theta_mid = theta + omega dt / 2,   p += R(theta_mid) (v_x, v_y) dt,   theta += omega dt
+
+Wheels measure how they roll relative to the floor under them, so on a belt odometry misses
+the belt's motion: this is the nominal architecture's blind spot (Eq. 4 of the paper adds the
+surface velocity back).
+"""
+
+from __future__ import annotations
+
+from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle
+from navstack.kinematics import TwistFromWheels, WheelStates
+from navstack.robot import SwerveGeometry
+
+
+def integrate_twist(pose_w: Pose2D, twist_r: Twist2D, dt_s: float) -> Pose2D:
+    """Advance a pose by a body twist held for dt_s (mid-point heading)."""
+    theta_mid = pose_w.theta + 0.5 * twist_r.omega * dt_s
+    dx, dy = rotate(twist_r.linear, theta_mid) * dt_s
+    return Pose2D(pose_w.x + float(dx), pose_w.y + float(dy),
+                  wrap_angle(pose_w.theta + twist_r.omega * dt_s))
+
+
+class WheelOdometry:
+    """Dead reckoning from measured wheel states."""
+
+    def __init__(self, geometry: SwerveGeometry, initial_pose_w: Pose2D) -> None:
+        self._twist_from_wheels = TwistFromWheels(geometry)
+        self.pose_w = initial_pose_w
+        self._last_t_s: float | None = None
+
+    def update(self, t_s: float, wheels: WheelStates) -> Pose2D:
+        twist_r = self._twist_from_wheels(wheels.steer_rad, wheels.drive_rate_rad_s)
+        if self._last_t_s is not None:
+            self.pose_w = integrate_twist(self.pose_w, twist_r, t_s - self._last_t_s)
+        self._last_t_s = t_s
+        return self.pose_w

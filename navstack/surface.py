@@ -1,0 +1,191 @@
+"""The floor: static regions and straight conveyor belts (the paper's Fig. 2).
+
+A belt is a strip between two boundary lines, alpha_b and beta_b. Its frame B sits on alpha_b
+with x along the direction of travel and y towards beta_b, so the belt occupies
+``0 <= y_B <= width``. The belt speed is a signed function of time (a negative speed runs the
+belt the other way) given by a :class:`SpeedSchedule`: constant, off, the off-to-on ramp of
+Fig. 6a, unscheduled stops and restarts.
+
+The surface velocity at a point p (in W, m/s) is::
+
+    v_surf(p, t) = s_b(t) * u_b   if p lies on belt b      (u_b: unit direction of travel)
+                 = 0              on the static floor
+
+The simulator holds the true surface; the robot holds an estimate of the same type, updated by
+sensing. Unhelkar et al., "Mobile Robots for Moving-Floor Assembly Lines", IEEE RAM 2018.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache, cached_property
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from navstack.errors import ConfigError
+from navstack.geometry import FloatArray, Pose2D
+
+
+@dataclass(frozen=True)
+class SpeedChange:
+    """At ``t_s`` the belt starts changing linearly to ``speed_m_s``, reaching it after ``ramp_s``."""
+
+    t_s: float
+    speed_m_s: float
+    ramp_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class SpeedSchedule:
+    """Belt speed over time: an initial speed and a sequence of linear speed changes."""
+
+    initial_speed_m_s: float = 0.0
+    changes: tuple[SpeedChange, ...] = ()
+
+    def __post_init__(self) -> None:
+        values = [self.initial_speed_m_s] + [c for ch in self.changes for c in
+                                             (ch.t_s, ch.speed_m_s, ch.ramp_s)]
+        if not all(math.isfinite(v) for v in values):
+            raise ConfigError("belt speed schedule: expected finite numbers")
+        for earlier, later in zip(self.changes, self.changes[1:], strict=False):
+            if later.t_s < earlier.t_s + earlier.ramp_s:
+                raise ConfigError(f"belt speed schedule: change at {later.t_s:g} s starts before "
+                                  f"the ramp of the change at {earlier.t_s:g} s has ended")
+        if any(ch.ramp_s < 0 for ch in self.changes):
+            raise ConfigError("belt speed schedule: expected ramp_s >= 0")
+
+    @classmethod
+    def constant(cls, speed_m_s: float) -> SpeedSchedule:
+        return cls(speed_m_s)
+
+    @classmethod
+    def ramp_on(cls, speed_m_s: float, at_s: float = 0.0, ramp_s: float = 3.0) -> SpeedSchedule:
+        """Off, then the off-to-on ramp of Fig. 6a from ``at_s`` (already running if ramp_s = 0
+        and at_s = 0)."""
+        if at_s <= 0.0 and ramp_s <= 0.0:
+            return cls(speed_m_s)
+        return cls(0.0, (SpeedChange(at_s, speed_m_s, ramp_s),))
+
+    @classmethod
+    def stop_and_restart(cls, speed_m_s: float, stop_at_s: float, restart_at_s: float,
+                         stop_ramp_s: float = 0.5, start_ramp_s: float = 3.0) -> SpeedSchedule:
+        """Running, an unscheduled stop at ``stop_at_s`` and the off-to-on ramp at ``restart_at_s``."""
+        return cls(speed_m_s, (SpeedChange(stop_at_s, 0.0, stop_ramp_s),
+                               SpeedChange(restart_at_s, speed_m_s, start_ramp_s)))
+
+    def speed_at(self, t_s: float) -> float:
+        """Signed belt speed in m/s along the direction of travel at time t_s."""
+        speed = self.initial_speed_m_s
+        for change in self.changes:
+            if t_s < change.t_s:
+                break
+            if change.ramp_s > 0.0 and t_s < change.t_s + change.ramp_s:
+                return speed + (change.speed_m_s - speed) * (t_s - change.t_s) / change.ramp_s
+            speed = change.speed_m_s
+        return speed
+
+    def reversed(self) -> SpeedSchedule:
+        """The same schedule with the belt running the other way."""
+        return SpeedSchedule(-self.initial_speed_m_s, tuple(
+            SpeedChange(c.t_s, -c.speed_m_s, c.ramp_s) for c in self.changes))
+
+
+@dataclass(frozen=True)
+class Belt:
+    """A straight conveyor belt: frame B on edge alpha_b, width to beta_b, extent along x_B."""
+
+    frame_w: Pose2D
+    width_m: float
+    speed: SpeedSchedule = SpeedSchedule()
+    start_m: float = -math.inf
+    end_m: float = math.inf
+    name: str = "belt"
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.width_m) and self.width_m > 0):
+            raise ConfigError(f"belt '{self.name}': width_m: expected a number > 0 in m, "
+                              f"got {self.width_m!r}")
+        if not self.start_m < self.end_m:
+            raise ConfigError(f"belt '{self.name}': expected start_m < end_m")
+
+    @cached_property
+    def direction_w(self) -> FloatArray:
+        """Unit vector of the direction of travel (x_B) in W."""
+        return np.array([math.cos(self.frame_w.theta), math.sin(self.frame_w.theta)])
+
+    def to_belt_frame(self, points_w: ArrayLike) -> FloatArray:
+        """Points (..., 2) from W into B."""
+        return self.frame_w.inverse_transform(points_w)
+
+    def contains(self, points_w: ArrayLike) -> np.ndarray:
+        """Boolean array (...): which points lie on this belt."""
+        points = np.asarray(points_w, dtype=float)
+        c, s = self.direction_w
+        dx = points[..., 0] - self.frame_w.x
+        dy = points[..., 1] - self.frame_w.y
+        x, y = c * dx + s * dy, c * dy - s * dx
+        return (y >= 0.0) & (y <= self.width_m) & (x >= self.start_m) & (x <= self.end_m)
+
+    def velocity_w(self, t_s: float) -> FloatArray:
+        """Velocity of the belt surface in W, m/s."""
+        return self.speed.speed_at(t_s) * self.direction_w
+
+    def edge_lines_w(self) -> tuple[tuple[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]:
+        """(point, unit direction) in W of the boundary lines alpha_b and beta_b."""
+        alpha = (self.frame_w.position, self.direction_w)
+        beta = (self.frame_w.transform([0.0, self.width_m]), self.direction_w)
+        return alpha, beta
+
+
+@dataclass(frozen=True)
+class Surface:
+    """A floor of static regions and conveyor belts; a point on two belts takes the first."""
+
+    belts: tuple[Belt, ...] = ()
+
+    def belt_index_at(self, points_w: ArrayLike) -> np.ndarray:
+        """Index of the belt under each point (...), -1 on the static floor."""
+        points = np.asarray(points_w, dtype=float)
+        index = np.full(points.shape[:-1], -1, dtype=int)
+        for i, belt in enumerate(self.belts):
+            index[belt.contains(points) & (index < 0)] = i
+        return index
+
+    def belt_at(self, point_w: ArrayLike) -> Belt | None:
+        i = int(self.belt_index_at(np.asarray(point_w, dtype=float)[None])[0])
+        return self.belts[i] if i >= 0 else None
+
+    def on_belt(self, points_w: ArrayLike) -> np.ndarray:
+        return self.belt_index_at(points_w) >= 0
+
+    def velocity_at(self, points_w: ArrayLike, t_s: float) -> FloatArray:
+        """Surface velocity in W (m/s) at points (..., 2): shape (..., 2)."""
+        points = np.asarray(points_w, dtype=float)
+        velocity = np.zeros(points.shape)
+        index = self.belt_index_at(points)
+        for i, belt in enumerate(self.belts):
+            velocity[index == i] = belt.velocity_w(t_s)
+        return velocity
+
+    def mean_velocity_along(self, centers_w: ArrayLike, directions_w: ArrayLike,
+                            length_m: float, samples: int, t_s: float) -> FloatArray:
+        """Mean surface velocity over segments (a tyre's contact patch) centred at ``centers_w``.
+
+        ``directions_w`` (N, 2) are unit vectors along each segment. With ``length_m = 0`` this
+        is the velocity at the centres. A patch straddling a belt edge sees the fraction of
+        it that is on the belt, so the floor velocity under a tyre changes continuously.
+        """
+        centers = np.asarray(centers_w, dtype=float)
+        if length_m <= 0.0 or samples <= 1:
+            return self.velocity_at(centers, t_s)
+        offsets = _patch_offsets(length_m, samples)
+        points = centers[:, None, :] + offsets * np.asarray(directions_w)[:, None, :]
+        return self.velocity_at(points, t_s).mean(axis=1)
+
+
+@cache
+def _patch_offsets(length_m: float, samples: int) -> FloatArray:
+    """Evenly spaced offsets along a patch, shape (1, samples, 1) for broadcasting."""
+    return (np.linspace(-0.5, 0.5, samples) * length_m)[None, :, None]
