@@ -131,7 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
     summary.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
                          help="robot and world configuration")
     summary.add_argument("--json", action="store_true", help="print exactly one JSON object")
-    summary.set_defaults(run=_run_summary)
+    summary.set_defaults(run=_run_summary, render=_render_summary)
     return parser
 
 
@@ -181,14 +181,22 @@ def _run_summary(args: argparse.Namespace) -> dict[str, Any]:
     return run_summary(args.out, _load_config(args.config), progress=sys.stderr)
 
 
-def _print_readable(metrics: dict[str, Any]) -> None:
+def _render_summary(report: dict[str, Any]) -> str:
+    from hrc.experiments.summary import render_markdown
+
+    return render_markdown(report)
+
+
+def _render_metrics(metrics: dict[str, Any]) -> str:
     width = max(len(k) for k in metrics)
+    lines = []
     for key, value in metrics.items():
         if isinstance(value, float):
-            value = f"{value:.6g}"
-        elif isinstance(value, dict):
-            value = json.dumps(value)
-        print(f"{key:<{width}}  {value}")
+            shown = f"{value:.6g}"
+        else:
+            shown = value if isinstance(value, str) else json.dumps(value)
+        lines.append(f"{key:<{width}}  {shown}")
+    return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -205,7 +213,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         print(json.dumps(metrics, default=_json_default))
     else:
-        _print_readable(metrics)
+        print(getattr(args, "render", _render_metrics)(metrics))
     return 0
 
 

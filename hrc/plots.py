@@ -7,11 +7,24 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from hrc.experiments.crossing import path_deviation_m  # noqa: E402
-from navstack.robot import WHEEL_NAMES  # noqa: E402
+from hrc.experiments.crossing import path_deviation_m
+from navstack.robot import WHEEL_NAMES
+
+DEVIATION_FLOOR_MM = 1e-3
+
+
+def _deviation_axis(ax: plt.Axes, paper_limit_mm: float, paper_label: str) -> None:
+    """Log-scale deviation in mm, values below a micrometre drawn at the floor."""
+    ax.axhline(paper_limit_mm, color="k", ls=":", lw=1, label=paper_label)
+    ax.set_yscale("log")
+    ax.set_ylim(bottom=DEVIATION_FLOOR_MM)
+
+
+def _mm(deviation_m: np.ndarray) -> np.ndarray:
+    return np.maximum(1000 * deviation_m, DEVIATION_FLOOR_MM)
 
 
 def _shade(ax: plt.Axes, t: np.ndarray, mask: np.ndarray, label: str) -> None:
@@ -28,16 +41,15 @@ def plot_crossing(runs: list[dict], path: str | Path) -> None:
     for run in runs:
         log, m = run["log"], run["metrics"]
         label = "Algorithm 1" if m["compensation"] else "nominal (odometry)"
-        ax_dev.plot(log["t_s"], 100 * path_deviation_m(log["pose"][:, :2], run["path"]),
+        ax_dev.plot(log["t_s"], _mm(path_deviation_m(log["pose"][:, :2], run["path"])),
                     label=label)
         ax_force.plot(log["t_s"], np.linalg.norm(log["wheel_force_w"], axis=2).max(axis=1),
                       label=label)
     first = runs[0]["log"]
     _shade(ax_dev, first["t_s"], first["footprint_on_belt"], "on the belt")
-    ax_dev.axhline(4.0, color="k", ls=":", lw=1, label="paper: < 4 cm")
-    ax_dev.set_ylabel("deviation from path [cm]")
-    ax_dev.set_yscale("symlog", linthresh=0.1)
-    ax_dev.legend(loc="upper left")
+    _deviation_axis(ax_dev, 40.0, "paper: < 4 cm")
+    ax_dev.set_ylabel("deviation from path [mm]")
+    ax_dev.legend(loc="upper left", fontsize=8)
     m0 = runs[0]["metrics"]
     ax_dev.set_title(f"Crossing a {m0['belt_speed_m_s'] * 1000:.0f} mm/s belt at "
                      f"{m0['speed_m_s']:.2f} m/s, heading {m0['heading_deg']:g} deg, "
@@ -66,10 +78,9 @@ def plot_hold(runs: list[dict], path: str | Path) -> None:
         log = run["log"]
         label = "Algorithm 1" if run["metrics"]["compensation"] else "nominal (odometry)"
         deviation = np.linalg.norm(log["pose"][:, :2] - run["pose"].position, axis=1)
-        ax_dev.plot(log["t_s"], 100 * deviation, label=label)
-    ax_dev.axhline(2.0, color="k", ls=":", lw=1, label="paper: mean < 2 cm")
-    ax_dev.set_yscale("symlog", linthresh=0.1)
-    ax_dev.set_ylabel("deviation from pose [cm]")
+        ax_dev.plot(log["t_s"], _mm(deviation), label=label)
+    _deviation_axis(ax_dev, 20.0, "paper: mean < 2 cm")
+    ax_dev.set_ylabel("deviation from pose [mm]")
     ax_dev.set_xlabel("time [s]")
     ax_dev.legend(loc="upper left")
     _save(fig, path)
@@ -94,11 +105,10 @@ def plot_crossing_matrix(metrics: dict[str, dict], headings_deg: tuple[float, ..
             values = [metrics[f"crossing_a{approach:g}_h{h:g}_{tag}"]["max_deviation_m"]
                       for h in headings_deg]
             label = f"{'Algorithm 1' if tag == 'alg1' else 'nominal'}, approach {approach:g} deg"
-            ax.bar(x + (2 * k + j - 1.5) * width, 100 * np.asarray(values), width, label=label)
-    ax.axhline(4.0, color="k", ls=":", lw=1, label="paper: < 4 cm")
-    ax.set_yscale("log")
+            ax.bar(x + (2 * k + j - 1.5) * width, _mm(np.asarray(values)), width, label=label)
+    _deviation_axis(ax, 40.0, "paper: < 4 cm")
     ax.set_xticks(x, [f"{h:g}" for h in headings_deg])
     ax.set_xlabel("heading relative to path [deg]")
-    ax.set_ylabel("max deviation [cm]")
+    ax.set_ylabel("max deviation [mm]")
     ax.legend(fontsize=8)
     _save(fig, path)

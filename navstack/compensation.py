@@ -37,7 +37,6 @@ class CompensationConfig(StrictConfig):
                                doc="evaluate the surface where each contact point will be then")
     contact_patch_length_m: float = param(0.03, ge=0.0, le=0.2, unit="m",
                                           doc="tyre contact patch length along the wheel")
-    patch_samples: int = param(7, ge=1, le=64, doc="points averaged along the patch")
 
 
 def surface_velocity_at_wheels_r(surface: Surface, pose_w: Pose2D, wheel_xy_m: FloatArray,
@@ -49,7 +48,7 @@ def surface_velocity_at_wheels_r(surface: Surface, pose_w: Pose2D, wheel_xy_m: F
     patch_dirs_w = np.column_stack((np.cos(steer_rad + pose_w.theta),
                                     np.sin(steer_rad + pose_w.theta)))
     v_surf_w = surface.mean_velocity_along(centers_w, patch_dirs_w, config.contact_patch_length_m,
-                                           config.patch_samples, t_s + config.lookahead_s)
+                                           t_s + config.lookahead_s)
     return rotate(v_surf_w, -pose_w.theta)
 
 

@@ -101,7 +101,8 @@ def _check_value(key: str, value: Any, hint: Any, meta: Mapping[str, Any]) -> An
         else:
             inner = list(args)
             if len(inner) != len(value):
-                raise ConfigError(f"{key}: expected a list of {len(inner)} values, got {len(value)}")
+                raise ConfigError(f"{key}: expected a list of {len(inner)} values, "
+                                  f"got {len(value)}")
         return tuple(_check_value(f"{key}[{i}]", v, h, meta) for i, (v, h) in
                      enumerate(zip(value, inner, strict=True)))
     if origin in (typing.Union, types.UnionType):

@@ -10,7 +10,8 @@ theta_dot_i = |v_i| / r_wheel. Each velocity has two set-points, (phi, +v) and (
 the vendor's flip rule picks the one minimising 0.6 |dpsi to the current angle| +
 0.4 |dpsi to the last target|. We keep that rule but only among set-points within 90 deg of the
 current angle, so a wheel is never asked to turn further than a quarter turn (the vendor rule
-alone asks for up to 150 deg: it prefers the far set-point when 1.2 dpsi_current + 0.8 dpsi_last < pi).
+alone asks for up to 150 deg: it keeps the far set-point while
+1.2 dpsi_current + 0.8 dpsi_last < pi).
 
 The inverse, for odometry, is the least-squares solution of Eq. 1 stacked for all wheels:
 A (v_x, v_y, omega)^T = [v_1x, v_1y, ..., v_4x, v_4y]^T with rows (1, 0, -y_i), (0, 1, x_i).

@@ -74,7 +74,7 @@ class SpringDamperSteering:
 @dataclass(frozen=True)
 class PDConfig(StrictConfig):
     kp: float = param(25.0, gt=0.0, unit="1/s", doc="proportional gain")
-    kd: float = param(0.0, ge=0.0, unit="-", doc="derivative gain on the angle error")
+    kd: float = param(0.0, ge=0.0, doc="derivative gain on the angle error")
 
 
 class PDSteering:

@@ -19,18 +19,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cache, cached_property
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from navstack.errors import ConfigError
-from navstack.geometry import FloatArray, Pose2D
+from navstack.geometry import FloatArray, Pose2D, rotate
 
 
 @dataclass(frozen=True)
 class SpeedChange:
-    """At ``t_s`` the belt starts changing linearly to ``speed_m_s``, reaching it after ``ramp_s``."""
+    """From ``t_s`` the belt speed changes linearly to ``speed_m_s`` over ``ramp_s``."""
 
     t_s: float
     speed_m_s: float
@@ -71,7 +71,7 @@ class SpeedSchedule:
     @classmethod
     def stop_and_restart(cls, speed_m_s: float, stop_at_s: float, restart_at_s: float,
                          stop_ramp_s: float = 0.5, start_ramp_s: float = 3.0) -> SpeedSchedule:
-        """Running, an unscheduled stop at ``stop_at_s`` and the off-to-on ramp at ``restart_at_s``."""
+        """Running, an unscheduled stop at ``stop_at_s``, the off-to-on ramp at ``restart_at_s``."""
         return cls(speed_m_s, (SpeedChange(stop_at_s, 0.0, stop_ramp_s),
                                SpeedChange(restart_at_s, speed_m_s, start_ramp_s)))
 
@@ -128,6 +128,23 @@ class Belt:
         x, y = c * dx + s * dy, c * dy - s * dx
         return (y >= 0.0) & (y <= self.width_m) & (x >= self.start_m) & (x <= self.end_m)
 
+    def fraction_of_segments_on(self, centers_w: ArrayLike, directions_w: ArrayLike,
+                                length_m: float) -> FloatArray:
+        """Exact fraction (0-1) of each segment of ``length_m`` that lies on this belt.
+
+        Along a segment p(s) = c + s d, s in [-L/2, L/2], each belt-frame coordinate is linear
+        in s, so the part on the belt is an interval: the intersection of
+        ``0 <= y_B(s) <= width``, ``start <= x_B(s) <= end`` and the segment itself.
+        """
+        c_b = self.to_belt_frame(centers_w)
+        d_b = rotate(np.asarray(directions_w, dtype=float), -self.frame_w.theta)
+        half = 0.5 * length_m
+        lo_y, hi_y = _solve_interval(c_b[..., 1], d_b[..., 1], 0.0, self.width_m)
+        lo_x, hi_x = _solve_interval(c_b[..., 0], d_b[..., 0], self.start_m, self.end_m)
+        lo = np.maximum(np.maximum(lo_y, lo_x), -half)
+        hi = np.minimum(np.minimum(hi_y, hi_x), half)
+        return np.clip(hi - lo, 0.0, length_m) / length_m
+
     def velocity_w(self, t_s: float) -> FloatArray:
         """Velocity of the belt surface in W, m/s."""
         return self.speed.speed_at(t_s) * self.direction_w
@@ -139,9 +156,21 @@ class Belt:
         return alpha, beta
 
 
+def _solve_interval(a0: FloatArray, da: FloatArray, low: float,
+                    high: float) -> tuple[FloatArray, FloatArray]:
+    """The interval of s with ``low <= a0 + s da <= high`` (empty: lo > hi; all: +-inf)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s1, s2 = (low - a0) / da, (high - a0) / da
+    moving = np.abs(da) > 1e-12
+    inside = (a0 >= low) & (a0 <= high)
+    lo = np.where(moving, np.minimum(s1, s2), np.where(inside, -np.inf, np.inf))
+    hi = np.where(moving, np.maximum(s1, s2), np.where(inside, np.inf, -np.inf))
+    return lo, hi
+
+
 @dataclass(frozen=True)
 class Surface:
-    """A floor of static regions and conveyor belts; a point on two belts takes the first."""
+    """A floor of static regions and conveyor belts (belts must not overlap)."""
 
     belts: tuple[Belt, ...] = ()
 
@@ -170,22 +199,18 @@ class Surface:
         return velocity
 
     def mean_velocity_along(self, centers_w: ArrayLike, directions_w: ArrayLike,
-                            length_m: float, samples: int, t_s: float) -> FloatArray:
+                            length_m: float, t_s: float) -> FloatArray:
         """Mean surface velocity over segments (a tyre's contact patch) centred at ``centers_w``.
 
-        ``directions_w`` (N, 2) are unit vectors along each segment. With ``length_m = 0`` this
-        is the velocity at the centres. A patch straddling a belt edge sees the fraction of
-        it that is on the belt, so the floor velocity under a tyre changes continuously.
+        ``directions_w`` (N, 2) are unit vectors along each segment. The fraction of a segment
+        on a belt is computed exactly, so the floor velocity under a tyre changes continuously
+        as its patch crosses an edge. With ``length_m = 0`` this is the velocity at the centres.
         """
         centers = np.asarray(centers_w, dtype=float)
-        if length_m <= 0.0 or samples <= 1:
+        if length_m <= 0.0:
             return self.velocity_at(centers, t_s)
-        offsets = _patch_offsets(length_m, samples)
-        points = centers[:, None, :] + offsets * np.asarray(directions_w)[:, None, :]
-        return self.velocity_at(points, t_s).mean(axis=1)
-
-
-@cache
-def _patch_offsets(length_m: float, samples: int) -> FloatArray:
-    """Evenly spaced offsets along a patch, shape (1, samples, 1) for broadcasting."""
-    return (np.linspace(-0.5, 0.5, samples) * length_m)[None, :, None]
+        velocity = np.zeros(centers.shape)
+        for belt in self.belts:
+            fraction = belt.fraction_of_segments_on(centers, directions_w, length_m)
+            velocity += fraction[..., None] * belt.velocity_w(t_s)
+        return velocity

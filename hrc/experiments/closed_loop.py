@@ -102,7 +102,7 @@ def simulate(reference: Reference, surface: Surface, initial_pose_w: Pose2D,
     odometry = WheelOdometry(config.geometry, initial_pose_w)
     controller.reset(world.measure_wheels())
     control_period_s = 1.0 / config.control_rate_hz
-    steps = int(round(duration_s / config.world.dt_s))
+    steps = round(duration_s / config.world.dt_s)
     log = RunLog()
     next_control_s = 0.0
     commands = None

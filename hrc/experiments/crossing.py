@@ -120,7 +120,7 @@ def crossing_metrics(log: dict, path: StraightLine, spec: CrossingSpec) -> dict:
         "max_heading_error_rad": float(heading_error.max()),
         "peak_wheel_force_n": float(force.max()),
         "transition_peak_wheel_force_n": float(force[near].max()) if near.any() else 0.0,
-        "edge_crossings": int(len(crossings)),
+        "edge_crossings": len(crossings),
         "crossed": bool(far_side.all() and not log["footprint_on_belt"][-1]),
         "duration_s": float(t[-1]),
     }

@@ -1,9 +1,10 @@
 """The moving-floor experiments end to end: the crossing matrix, belt variants and holds.
 
 Each run is written as it finishes (``runs/NAME.json`` with its spec and metrics, and
-``runs/NAME.npz`` with its log), atomically; a rerun with the same settings reads them back
-instead of recomputing. Then the figures and ``summary.md`` (our figures beside the paper's)
-are written from the stored runs.
+``runs/NAME.npz`` with its log), atomically; a rerun with the same spec, configuration and
+code reads them back instead of recomputing, so an interrupted job resumes where it stopped.
+Then the figures and ``summary.md`` (our figures beside the paper's) are written from the
+stored runs.
 """
 
 from __future__ import annotations
@@ -12,11 +13,14 @@ import hashlib
 import json
 import time
 from dataclasses import asdict, dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 
+import hrc
+import navstack
 from hrc.experiments.closed_loop import SimulationConfig
 from hrc.experiments.crossing import CrossingSpec, crossing_path, run_crossing
 from hrc.experiments.hold import HoldSpec, pose_with_overlap, run_hold
@@ -57,9 +61,21 @@ def planned_runs() -> list[PlannedRun]:
     return runs
 
 
+@cache
+def _code_digest() -> str:
+    """Digest of the simulator's and the robot software's source: new code, new results."""
+    digest = hashlib.sha256()
+    for package in (hrc, navstack):
+        root = Path(package.__file__).parent
+        for path in sorted(root.rglob("*.py")):
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 def _fingerprint(spec: Any, config: SimulationConfig) -> str:
-    text = json.dumps({"spec": asdict(spec), "config": asdict(config)}, sort_keys=True,
-                      default=str)
+    """What a stored run must match to be reused: its spec, the config and the code."""
+    text = json.dumps({"spec": asdict(spec), "config": asdict(config), "code": _code_digest()},
+                      sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -190,8 +206,9 @@ def render_markdown(report: dict) -> str:
               "| approach deg | heading deg | Alg. 1 max dev mm | nominal final dev m "
               "| transition force Alg. 1 N | nominal N | ratio |",
               "| --- | --- | --- | --- | --- | --- | --- |"]
-    lines += [f"| {r['approach_deg']:g} | {r['heading_deg']:g} | {1000 * r['alg1_max_deviation_m']:.3f} "
-              f"| {r['nominal_final_deviation_m']:.3f} | {r['alg1_transition_force_n']:.1f} "
+    lines += [f"| {r['approach_deg']:g} | {r['heading_deg']:g} "
+              f"| {1000 * r['alg1_max_deviation_m']:.3f} | {r['nominal_final_deviation_m']:.3f} "
+              f"| {r['alg1_transition_force_n']:.1f} "
               f"| {r['nominal_transition_force_n']:.1f} | {r['force_ratio']:.3f} |" for r in matrix]
     lines += ["", "## Belt variants (Algorithm 1)", "",
               "| run | max dev mm | transition force N |", "| --- | --- | --- |"]

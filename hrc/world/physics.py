@@ -101,10 +101,11 @@ class MovingFloorWorld:
         heading_w = self.actuators.steer_rad + theta
         roll_dir = np.empty_like(arms_w)
         roll_dir[:, 0], roll_dir[:, 1] = np.cos(heading_w), np.sin(heading_w)
-        v_roll = roll_dir * (self.actuators.drive_rate_rad_s * self.geometry.wheel_radius_m)[:, None]
+        roll_speed = self.actuators.drive_rate_rad_s * self.geometry.wheel_radius_m
+        v_roll = roll_dir * roll_speed[:, None]
         tyre = self.config.tyres
         v_floor = self.surface.mean_velocity_along(points, roll_dir, tyre.contact_patch_length_m,
-                                                   tyre.patch_samples, t_s)
+                                                   t_s)
         return points, v_body - v_floor - v_roll
 
     def step(self, steer_rate_cmd_rad_s: FloatArray, drive_rate_cmd_rad_s: FloatArray) -> None:

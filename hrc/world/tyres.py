@@ -33,7 +33,6 @@ class TyreConfig(StrictConfig):
                                         doc="force per slip velocity in the linear region")
     friction_coefficient: float = param(0.8, gt=0.0, le=2.0, doc="tyre-floor friction")
     contact_patch_length_m: float = param(0.03, ge=0.0, le=0.2, unit="m")
-    patch_samples: int = param(7, ge=1, le=64, doc="points averaged along the patch")
 
 
 def tyre_forces(slip_w: FloatArray, normal_load_n: FloatArray, config: TyreConfig) -> FloatArray:
