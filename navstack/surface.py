@@ -69,6 +69,11 @@ class SpeedSchedule:
         return cls(0.0, (SpeedChange(at_s, speed_m_s, ramp_s),))
 
     @classmethod
+    def stop(cls, speed_m_s: float, stop_at_s: float, stop_ramp_s: float = 0.5) -> SpeedSchedule:
+        """Running, then an unscheduled stop at ``stop_at_s`` that lasts."""
+        return cls(speed_m_s, (SpeedChange(stop_at_s, 0.0, stop_ramp_s),))
+
+    @classmethod
     def stop_and_restart(cls, speed_m_s: float, stop_at_s: float, restart_at_s: float,
                          stop_ramp_s: float = 0.5, start_ramp_s: float = 3.0) -> SpeedSchedule:
         """Running, an unscheduled stop at ``stop_at_s``, the off-to-on ramp at ``restart_at_s``."""

@@ -19,6 +19,7 @@ from typing import Protocol
 import numpy as np
 
 from navstack.config import StrictConfig, param
+from navstack.errors import ConfigError
 from navstack.geometry import Pose2D, Twist2D, wrap_angle
 
 
@@ -46,7 +47,8 @@ class HoldPose:
 class StraightLine:
     """Drive from ``start_w`` to ``goal_xy_m`` at a fixed heading, trapezoidal speed profile.
 
-    The motion starts at ``t_start_s``; before it and after arrival the reference holds.
+    The motion starts at ``t_start_s``; before it and after arrival the reference holds
+    (a line of zero length holds the start).
     """
 
     start_w: Pose2D
@@ -55,6 +57,12 @@ class StraightLine:
     accel_m_s2: float = 0.5
     t_start_s: float = 0.0
 
+    def __post_init__(self) -> None:
+        for name in ("speed_m_s", "accel_m_s2"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"straight line: {name}: expected a number > 0, got {value!r}")
+
     @property
     def length_m(self) -> float:
         return math.hypot(self.goal_xy_m[0] - self.start_w.x, self.goal_xy_m[1] - self.start_w.y)
@@ -62,7 +70,7 @@ class StraightLine:
     @property
     def direction_w(self) -> np.ndarray:
         d = np.array(self.goal_xy_m) - self.start_w.position
-        return d / self.length_m
+        return d / self.length_m if self.length_m > 0.0 else np.zeros(2)
 
     @property
     def _ramp(self) -> tuple[float, float]:
@@ -73,6 +81,8 @@ class StraightLine:
     @property
     def duration_s(self) -> float:
         peak, t_ramp = self._ramp
+        if peak == 0.0:
+            return self.t_start_s
         return self.t_start_s + 2 * t_ramp + (self.length_m - peak * t_ramp) / peak
 
     def _progress(self, tau: float) -> tuple[float, float]:

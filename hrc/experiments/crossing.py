@@ -52,10 +52,12 @@ class CrossingSpec:
 def belt_schedule(spec: CrossingSpec) -> SpeedSchedule:
     if spec.belt_stop_at_s is None:
         schedule = SpeedSchedule.constant(spec.belt_speed_m_s)
+    elif spec.belt_restart_at_s is None:
+        schedule = SpeedSchedule.stop(spec.belt_speed_m_s, spec.belt_stop_at_s)
     else:
-        restart = spec.belt_restart_at_s if spec.belt_restart_at_s is not None else math.inf
         schedule = SpeedSchedule.stop_and_restart(spec.belt_speed_m_s, spec.belt_stop_at_s,
-                                                  restart, start_ramp_s=spec.belt_start_ramp_s)
+                                                  spec.belt_restart_at_s,
+                                                  start_ramp_s=spec.belt_start_ramp_s)
     return schedule.reversed() if spec.reverse_belt else schedule
 
 

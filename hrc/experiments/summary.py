@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+import zipfile
 from dataclasses import asdict, dataclass
 from functools import cache
 from pathlib import Path
@@ -83,12 +84,15 @@ def _load_stored(folder: Path, run: PlannedRun, fingerprint: str) -> dict | None
     meta, arrays = folder / f"{run.name}.json", folder / f"{run.name}.npz"
     if not (meta.exists() and arrays.exists()):
         return None
-    stored = json.loads(meta.read_text())
-    if stored.get("fingerprint") != fingerprint:
-        return None
-    with np.load(arrays) as data:
-        log = {k: data[k] for k in data.files}
-    return {"metrics": stored["metrics"], "log": log}
+    try:
+        stored = json.loads(meta.read_text())
+        if stored.get("fingerprint") != fingerprint:
+            return None
+        with np.load(arrays) as data:
+            log = {k: data[k] for k in data.files}
+        return {"metrics": stored["metrics"], "log": log}
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+        return None     # unreadable or from another version: recompute and overwrite
 
 
 def _execute(run: PlannedRun, config: SimulationConfig) -> dict:

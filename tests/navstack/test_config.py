@@ -198,9 +198,6 @@ def test_load_toml_invalid_toml_names_the_path(tmp_path):
     assert "\n" not in str(err.value)
 
 
-@pytest.mark.xfail(reason="load_toml lets UnicodeDecodeError escape: a non-UTF-8 file is not "
-                          "a ConfigError naming the path (the CLI would show a traceback)",
-                   strict=True)
 def test_load_toml_non_utf8_file_names_the_path(tmp_path):
     path = tmp_path / "latin1.toml"
     path.write_bytes('[steering]\nloop = "pd" # r\xe9glage\n'.encode("latin-1"))
@@ -209,8 +206,6 @@ def test_load_toml_non_utf8_file_names_the_path(tmp_path):
     assert str(path) in str(err.value)
 
 
-@pytest.mark.xfail(reason="load_toml lets IsADirectoryError escape: a directory given as the "
-                          "config path is not a ConfigError naming the path", strict=True)
 def test_load_toml_directory_names_the_path(tmp_path):
     with pytest.raises(ConfigError) as err:
         load_toml(ControllerConfig, tmp_path)

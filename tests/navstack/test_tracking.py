@@ -149,17 +149,19 @@ def test_tracker_config_rejects_bad_gains():
         TrackerConfig(heading_gain_1_s=100.0)
 
 
-@pytest.mark.xfail(reason="StraightLine with goal == start divides by zero (length_m = 0 in "
-                          "direction_w and duration_s) instead of holding or raising ConfigError",
-                   raises=ZeroDivisionError, strict=True)
-def test_zero_length_line_holds_the_start_or_is_rejected():
+def test_zero_length_line_holds_the_start():
     start = Pose2D(1.0, 2.0, 0.3)
-    try:
-        line = StraightLine(start, (1.0, 2.0), speed_m_s=0.5, t_start_s=1.0)
-        duration = line.duration_s
-        pose, twist = line.sample(1.5)
-    except ConfigError:
-        return  # rejecting a degenerate line with a typed error is an acceptable contract
+    line = StraightLine(start, (1.0, 2.0), speed_m_s=0.5, t_start_s=1.0)
+    duration = line.duration_s
+    pose, twist = line.sample(1.5)
     assert duration == pytest.approx(1.0)
     assert (pose.x, pose.y, pose.theta) == (1.0, 2.0, 0.3)
     assert (twist.vx, twist.vy, twist.omega) == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("kwargs", [{"speed_m_s": 0.0}, {"speed_m_s": float("nan")},
+                                    {"speed_m_s": 0.3, "accel_m_s2": -1.0}])
+def test_straight_line_rejects_non_positive_speed_and_accel(kwargs):
+    kwargs = {"speed_m_s": 0.3, **kwargs}
+    with pytest.raises(ConfigError):
+        StraightLine(Pose2D(), (1.0, 0.0), **kwargs)
