@@ -47,6 +47,25 @@ def _number(name: str, unit: str, *, low: float | None = None, high: float | Non
     return parse
 
 
+def _add_belt_speed(p: argparse.ArgumentParser, default_m_s: float) -> None:
+    p.add_argument("--belt-speed", type=_number("belt speed", "m/s", low=0,
+                                                high=MAX_BELT_SPEED_M_S),
+                   default=default_m_s, metavar="M_S",
+                   help=f"belt speed in m/s, at most {MAX_BELT_SPEED_M_S:g} "
+                        f"(default {default_m_s:g})")
+
+
+def _add_heading(p: argparse.ArgumentParser, relative_to: str) -> None:
+    p.add_argument("--heading-deg", type=_number("heading", "deg", low=-360, high=360),
+                   default=0.0, metavar="DEG",
+                   help=f"robot heading relative to {relative_to} in deg (default 0)")
+
+
+def _add_start_ramp(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--belt-start-ramp", type=_number("ramp", "s", low=0, high=30), default=3.0,
+                   metavar="S", help=f"{what} in s (default 3; Fig. 6a)")
+
+
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--compensation", action=argparse.BooleanOptionalAction, default=True,
                    help="Algorithm 1 on (default) or off (the nominal architecture)")
@@ -73,17 +92,13 @@ def build_parser() -> argparse.ArgumentParser:
         description="Drive a straight path from the static floor across a 2 m belt onto the "
                     "static floor beyond, and measure the deviation from the path and the "
                     "wheel forces. Paper: with Algorithm 1, deviation < 4 cm at 100 mm/s.")
-    crossing.add_argument("--belt-speed", type=_number("belt speed", "m/s", low=0,
-                                                       high=MAX_BELT_SPEED_M_S),
-                          default=0.1, metavar="M_S", help="belt speed in m/s (default 0.1)")
+    _add_belt_speed(crossing, 0.1)
     crossing.add_argument("--reverse-belt", action="store_true",
                           help="run the belt the other way (towards -x)")
     crossing.add_argument("--speed", type=_number("speed", "m/s", low=0, high=1.2, low_open=True),
                           default=0.3, metavar="M_S", help="robot speed along the path in m/s "
                           "(default 0.3, at most 1.2)")
-    crossing.add_argument("--heading-deg", type=_number("heading", "deg", low=-360, high=360),
-                          default=0.0, metavar="DEG",
-                          help="robot heading relative to its path in deg (default 0)")
+    _add_heading(crossing, "its path")
     crossing.add_argument("--approach-deg", type=_number("approach", "deg", low=10, high=170),
                           default=90.0, metavar="DEG", help="angle between the path and the "
                           "belt's direction of travel in deg, 10-170 (default 90: straight across)")
@@ -92,9 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     crossing.add_argument("--belt-restart-at", type=_number("restart time", "s", low=0),
                           default=None, metavar="S",
                           help="the belt restarts at this time in s, with the off-to-on ramp")
-    crossing.add_argument("--belt-start-ramp", type=_number("ramp", "s", low=0, high=30),
-                          default=3.0, metavar="S", help="duration of the off-to-on ramp in s "
-                          "(default 3)")
+    _add_start_ramp(crossing, "duration of the off-to-on ramp after a restart")
     _add_common(crossing)
     crossing.set_defaults(run=_run_crossing)
 
@@ -102,21 +115,16 @@ def build_parser() -> argparse.ArgumentParser:
         "hold", help="hold a pose partly on a running belt (paper Figs. 6b, 7)",
         description="Hold a pose with a fraction of the footprint on the belt, which starts "
                     "from rest with the off-to-on ramp. Paper: mean deviation < 2 cm.")
-    hold.add_argument("--belt-speed", type=_number("belt speed", "m/s", low=0,
-                                                   high=MAX_BELT_SPEED_M_S),
-                      default=0.0789, metavar="M_S", help="belt speed in m/s (default 0.0789)")
+    _add_belt_speed(hold, 0.0789)
     hold.add_argument("--overlap", type=_number("overlap", "footprint fraction", low=0, high=1),
                       default=0.5, metavar="FRACTION",
                       help="fraction of the footprint's area on the belt, 0-1 (default 0.5)")
-    hold.add_argument("--heading-deg", type=_number("heading", "deg", low=-360, high=360),
-                      default=0.0, metavar="DEG",
-                      help="robot heading relative to the belt's direction in deg (default 0)")
+    _add_heading(hold, "the belt's direction of travel")
     hold.add_argument("--duration", type=_number("duration", "s", low=0, high=3600,
                                                  low_open=True),
                       default=60.0, metavar="S", help="how long to hold in s (default 60)")
-    hold.add_argument("--belt-start-ramp", type=_number("ramp", "s", low=0, high=30),
-                      default=3.0, metavar="S", help="the belt ramps from rest to speed over "
-                      "this many s from t = 0; 0 = already running (default 3)")
+    _add_start_ramp(hold, "the belt ramps from rest to speed over this time from t = 0; "
+                          "0 = already running")
     _add_common(hold)
     hold.set_defaults(run=_run_hold)
 

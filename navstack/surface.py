@@ -17,6 +17,7 @@ sensing. Unhelkar et al., "Mobile Robots for Moving-Floor Assembly Lines", IEEE 
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -80,16 +81,30 @@ class SpeedSchedule:
         return cls(speed_m_s, (SpeedChange(stop_at_s, 0.0, stop_ramp_s),
                                SpeedChange(restart_at_s, speed_m_s, start_ramp_s)))
 
+    def _knots(self) -> list[tuple[float, float]]:
+        """(t, speed) corners of the piecewise-linear profile, in time order."""
+        knots, speed = [], self.initial_speed_m_s
+        for change in self.changes:
+            knots += [(change.t_s, speed), (change.t_s + change.ramp_s, change.speed_m_s)]
+            speed = change.speed_m_s
+        return knots
+
     def speed_at(self, t_s: float) -> float:
         """Signed belt speed in m/s along the direction of travel at time t_s."""
-        speed = self.initial_speed_m_s
-        for change in self.changes:
-            if t_s < change.t_s:
-                break
-            if change.ramp_s > 0.0 and t_s < change.t_s + change.ramp_s:
-                return speed + (change.speed_m_s - speed) * (t_s - change.t_s) / change.ramp_s
-            speed = change.speed_m_s
-        return speed
+        knots = self._knots()
+        if not knots or t_s < knots[0][0]:
+            return self.initial_speed_m_s
+        for (t0, v0), (t1, v1) in itertools.pairwise(knots):
+            if t0 <= t_s < t1:
+                return v0 + (v1 - v0) * (t_s - t0) / (t1 - t0)
+        return knots[-1][1]
+
+    def distance_at(self, t_s: float) -> float:
+        """Signed distance (m) the belt has travelled from t = 0 to t_s: the exact integral."""
+        inner = [(t, v) for t, v in self._knots() if 0.0 < t <= t_s]
+        points = [(0.0, self.speed_at(0.0)), *inner, (t_s, self.speed_at(t_s))]
+        return sum(0.5 * (va + vb) * (tb - ta)
+                   for (ta, va), (tb, vb) in itertools.pairwise(points))
 
     def reversed(self) -> SpeedSchedule:
         """The same schedule with the belt running the other way."""

@@ -27,9 +27,24 @@ from navstack.tracking import PoseTracker, Reference, TrackerConfig
 LOCALIZATIONS = ("truth", "odometry")
 
 
-def default_localization(compensation: bool) -> str:
-    """Ground truth for the compensated robot; odometry for the nominal architecture."""
-    return "truth" if compensation else "odometry"
+@dataclass(frozen=True)
+class RunSpec:
+    """What every experiment run chooses: the architecture, the pose source, the seed, the belt.
+
+    ``localization = None`` means ground truth for the compensated robot and odometry for the
+    nominal architecture (which has nothing else).
+    """
+
+    compensation: bool = True
+    localization: str | None = None
+    seed: int = 0
+    belt_width_m: float = 2.0
+
+    @property
+    def resolved_localization(self) -> str:
+        if self.localization is not None:
+            return self.localization
+        return "truth" if self.compensation else "odometry"
 
 
 @dataclass(frozen=True)

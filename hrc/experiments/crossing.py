@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrc.experiments.closed_loop import (
+    RunSpec,
     SimulationConfig,
-    default_localization,
     simulate,
     with_compensation,
 )
@@ -28,25 +28,17 @@ TRANSITION_WINDOW_S = 0.5
 
 
 @dataclass(frozen=True)
-class CrossingSpec:
+class CrossingSpec(RunSpec):
     belt_speed_m_s: float = 0.1
     speed_m_s: float = 0.3
     heading_deg: float = 0.0
     approach_deg: float = 90.0
-    compensation: bool = True
-    localization: str | None = None     # None: truth with compensation, odometry without
-    seed: int = 0
-    belt_width_m: float = 2.0
     reverse_belt: bool = False
     belt_stop_at_s: float | None = None
     belt_restart_at_s: float | None = None
     belt_start_ramp_s: float = 3.0
     clearance_m: float = 1.0
     settle_s: float = 2.0
-
-    @property
-    def resolved_localization(self) -> str:
-        return self.localization or default_localization(self.compensation)
 
 
 def belt_schedule(spec: CrossingSpec) -> SpeedSchedule:

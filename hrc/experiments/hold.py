@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrc.experiments.closed_loop import (
+    RunSpec,
     SimulationConfig,
-    default_localization,
     simulate,
     with_compensation,
 )
@@ -31,20 +31,12 @@ FULL_OVERLAP_MARGIN_M = 0.05
 
 
 @dataclass(frozen=True)
-class HoldSpec:
+class HoldSpec(RunSpec):
     belt_speed_m_s: float = 0.0789
     overlap: float = 0.5
     heading_deg: float = 0.0
     duration_s: float = 60.0
-    compensation: bool = True
-    localization: str | None = None     # None: truth with compensation, odometry without
-    seed: int = 0
-    belt_width_m: float = 2.0
     belt_start_ramp_s: float = 3.0      # the belt starts from rest at t = 0 (Fig. 6a)
-
-    @property
-    def resolved_localization(self) -> str:
-        return self.localization or default_localization(self.compensation)
 
 
 def overlap_fraction(geometry: SwerveGeometry, pose_w: Pose2D) -> float:

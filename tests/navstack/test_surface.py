@@ -219,3 +219,17 @@ def test_mean_velocity_patch_along_the_edge_or_zero_length():
     start = surface.mean_velocity_along(np.array([[-10.0, 1.0]]), np.array([[1.0, 0.0]]), 0.04,
                                         0.0)
     np.testing.assert_allclose(start, [[0.5 * BELT_SPEED, 0.0]], atol=1e-15)
+
+
+@pytest.mark.parametrize("schedule", [
+    SpeedSchedule.constant(0.1),
+    SpeedSchedule.ramp_on(0.0789, at_s=1.0, ramp_s=2.0),
+    SpeedSchedule.stop_and_restart(0.1, 2.0, 5.0, stop_ramp_s=0.5, start_ramp_s=3.0).reversed(),
+    SpeedSchedule.stop(0.1, 3.0, stop_ramp_s=0.0),
+])
+def test_distance_at_is_the_integral_of_speed(schedule):
+    t = np.linspace(0.0, 12.0, 24001)
+    v = np.array([schedule.speed_at(x) for x in t])
+    numeric = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))))
+    for k in range(0, len(t), 1000):
+        assert schedule.distance_at(float(t[k])) == pytest.approx(numeric[k], abs=1e-4)
