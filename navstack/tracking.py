@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol
 
 import numpy as np
@@ -132,3 +133,40 @@ class PoseTracker:
         omega = feedforward_w.omega + c.heading_gain_1_s * wrap_angle(desired.theta - pose_w.theta)
         omega = float(np.clip(omega, -c.max_yaw_rate_rad_s, c.max_yaw_rate_rad_s))
         return Twist2D(float(v_w[0]), float(v_w[1]), omega).rotated(-pose_w.theta)
+
+
+@dataclass(frozen=True)
+class WaypointPath:
+    """Straight lines through waypoints at a fixed heading, stopping ``dwell_s`` at each one."""
+
+    start_w: Pose2D
+    waypoints_m: tuple[tuple[float, float], ...]
+    speed_m_s: float
+    accel_m_s2: float = 0.5
+    dwell_s: float = 0.0
+    t_start_s: float = 0.0
+
+    @cached_property
+    def legs(self) -> tuple[StraightLine, ...]:
+        legs: list[StraightLine] = []
+        start, t = self.start_w, self.t_start_s
+        for goal in self.waypoints_m:
+            leg = StraightLine(start, goal, self.speed_m_s, self.accel_m_s2, t)
+            legs.append(leg)
+            start, t = Pose2D(goal[0], goal[1], self.start_w.theta), leg.duration_s + self.dwell_s
+        return tuple(legs)
+
+    @property
+    def duration_s(self) -> float:
+        legs = self.legs
+        return legs[-1].duration_s if legs else self.t_start_s
+
+    def sample(self, t_s: float) -> tuple[Pose2D, Twist2D]:
+        legs = self.legs
+        if not legs:
+            return self.start_w, Twist2D()
+        active = legs[0]
+        for leg in legs:
+            if leg.t_start_s <= t_s:
+                active = leg
+        return active.sample(t_s)

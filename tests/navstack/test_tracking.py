@@ -165,3 +165,19 @@ def test_straight_line_rejects_non_positive_speed_and_accel(kwargs):
     kwargs = {"speed_m_s": 0.3, **kwargs}
     with pytest.raises(ConfigError):
         StraightLine(Pose2D(), (1.0, 0.0), **kwargs)
+
+
+def test_waypoint_path_is_continuous_and_dwells_at_each_waypoint():
+    from navstack.tracking import WaypointPath
+
+    path = WaypointPath(Pose2D(0.0, -1.0, 0.2), ((0.0, 1.0), (0.0, -1.0)), speed_m_s=0.3,
+                        accel_m_s2=0.5, dwell_s=2.0, t_start_s=0.5)
+    leg = 2.0 / 0.3 + 0.3 / 0.5
+    assert path.duration_s == pytest.approx(0.5 + 2 * leg + 2.0)
+    t = np.arange(0.0, path.duration_s + 1.0, 0.001)
+    y = np.array([path.sample(x)[0].y for x in t])
+    assert np.max(np.abs(np.diff(y))) < 0.3 * 0.001 + 1e-9       # no jumps
+    dwell = (t > 0.5 + leg + 0.01) & (t < 0.5 + leg + 1.99)
+    assert np.allclose(y[dwell], 1.0)
+    assert path.sample(100.0)[0].y == pytest.approx(-1.0)
+    assert all(path.sample(x)[0].theta == 0.2 for x in (0.0, 3.0, 9.0))
