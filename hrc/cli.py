@@ -17,7 +17,8 @@ from typing import Any, NoReturn
 
 from hrc.errors import USER_ERRORS, UserError
 from hrc.experiments.closed_loop import LOCALIZATIONS, SimulationConfig
-from navstack.config import load_toml
+from hrc.experiments.floor_model import SENSING_MODES
+from navstack.config import load_toml, to_toml
 
 MAX_BELT_SPEED_M_S = 1.0
 
@@ -66,13 +67,32 @@ def _add_start_ramp(p: argparse.ArgumentParser, what: str) -> None:
                    metavar="S", help=f"{what} in s (default 3; Fig. 6a)")
 
 
+def _add_sensing(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--packet-loss", type=_number("packet loss", "fraction", low=0, high=0.99),
+                   default=0.0, metavar="FRACTION",
+                   help="fraction of belt-encoder packets lost on the wireless link, 0-0.99 "
+                        "(default 0)")
+    p.add_argument("--outage-s", type=_number("outage", "s", low=0, high=600), default=0.0,
+                   metavar="S", help="a link outage of this many s (default 0: none)")
+    p.add_argument("--outage-at", type=_number("outage start", "s", low=0), default=10.0,
+                   metavar="S", help="when the link outage starts, in s (default 10)")
+    p.add_argument("--map-error-m", type=_number("map error", "m", low=-0.5, high=0.5),
+                   default=0.0, metavar="M", help="error of the belt's location in the robot's "
+                   "static map, across the belt, in m (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of every noise source: encoders, link, cameras (default 0)")
+
+
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--compensation", action=argparse.BooleanOptionalAction, default=True,
                    help="Algorithm 1 on (default) or off (the nominal architecture)")
     p.add_argument("--localization", choices=LOCALIZATIONS, default=None,
                    help="pose the tracker sees: 'truth', or 'odometry' (wheel encoders only); "
                         "default truth with compensation, odometry without")
-    p.add_argument("--seed", type=int, default=0, help="seed of the encoder noise (default 0)")
+    p.add_argument("--sensing", choices=SENSING_MODES, default="sensed",
+                   help="what Algorithm 1 knows of the belt: 'sensed' (default: encoder link "
+                        "and floor cameras) or 'ideal' (the simulator's truth)")
+    _add_sensing(p)
     p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
                    help="robot and world configuration (default: data/robots/rob_at_work_3.toml"
                         " values, built in)")
@@ -128,6 +148,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(hold)
     hold.set_defaults(run=_run_hold)
 
+    sensing = experiments.add_parser(
+        "sensing", help="sense belt speed and edges while driving on and off a stopping belt",
+        description="Drive three times from the static floor onto the belt and back while "
+                    "the belt stops (25 s) and restarts (35 s, 3 s ramp); measure the belt-speed "
+                    "estimate, stop/start detection, staleness during link outages, belt-line "
+                    "updates per static/dynamic transition and the edge error after them.")
+    _add_belt_speed(sensing, 0.0789)
+    _add_sensing(sensing)
+    sensing.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
+                         help="robot and world configuration")
+    sensing.add_argument("--json", action="store_true",
+                         help="print exactly one JSON object on stdout")
+    sensing.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
+                         help="save a figure")
+    sensing.set_defaults(run=_run_sensing)
+
     summary = experiments.add_parser(
         "summary", help="the moving-floor experiments end to end, with figures and a report",
         description="Run the crossing matrix (headings x approaches, with and without "
@@ -140,6 +176,18 @@ def build_parser() -> argparse.ArgumentParser:
                          help="robot and world configuration")
     summary.add_argument("--json", action="store_true", help="print exactly one JSON object")
     summary.set_defaults(run=_run_summary, render=_render_summary)
+
+    config = commands.add_parser("config", help="robot and world configuration")
+    config_commands = config.add_subparsers(dest="config_command", required=True,
+                                            parser_class=_Parser)
+    show = config_commands.add_parser(
+        "show", help="print the full configuration as TOML, with units",
+        description="Print every robot, sensor and world parameter as TOML, each with its "
+                    "unit: the built-in defaults, or FILE.toml with its gaps filled in. "
+                    "Edit the output and pass it back with --config.")
+    show.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
+                      help="start from this file instead of the defaults")
+    show.set_defaults(run=_run_config_show, render=str)
     return parser
 
 
@@ -147,6 +195,27 @@ def _load_config(path: Path | None) -> SimulationConfig:
     if path is None:
         return SimulationConfig()
     return load_toml(SimulationConfig, path)
+
+
+def _run_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The RunSpec fields every experiment takes from the command line."""
+    options = {"seed": args.seed, "packet_loss": args.packet_loss, "outage_s": args.outage_s,
+               "outage_start_s": args.outage_at, "map_error_m": args.map_error_m}
+    if hasattr(args, "compensation"):
+        options.update(compensation=args.compensation, localization=args.localization,
+                       sensing=args.sensing)
+    return options
+
+
+def _run_sensing(args: argparse.Namespace) -> dict[str, Any]:
+    from hrc.experiments.sensing import SensingSpec, run_sensing
+
+    spec = SensingSpec(belt_speed_m_s=args.belt_speed, **_run_options(args))
+    result = run_sensing(spec, _load_config(args.config))
+    if args.plot:
+        from hrc.plots import plot_sensing
+        plot_sensing(result, args.plot)
+    return result["metrics"]
 
 
 def _run_crossing(args: argparse.Namespace) -> dict[str, Any]:
@@ -158,10 +227,9 @@ def _run_crossing(args: argparse.Namespace) -> dict[str, Any]:
         raise UserError("--belt-restart-at: expected a time after --belt-stop-at")
     spec = CrossingSpec(belt_speed_m_s=args.belt_speed, speed_m_s=args.speed,
                         heading_deg=args.heading_deg, approach_deg=args.approach_deg,
-                        compensation=args.compensation, localization=args.localization,
-                        seed=args.seed, reverse_belt=args.reverse_belt,
+                        reverse_belt=args.reverse_belt,
                         belt_stop_at_s=args.belt_stop_at, belt_restart_at_s=args.belt_restart_at,
-                        belt_start_ramp_s=args.belt_start_ramp)
+                        belt_start_ramp_s=args.belt_start_ramp, **_run_options(args))
     result = run_crossing(spec, _load_config(args.config))
     if args.plot:
         from hrc.plots import plot_crossing
@@ -174,8 +242,7 @@ def _run_hold(args: argparse.Namespace) -> dict[str, Any]:
 
     spec = HoldSpec(belt_speed_m_s=args.belt_speed, overlap=args.overlap,
                     heading_deg=args.heading_deg, duration_s=args.duration,
-                    compensation=args.compensation, localization=args.localization,
-                    seed=args.seed, belt_start_ramp_s=args.belt_start_ramp)
+                    belt_start_ramp_s=args.belt_start_ramp, **_run_options(args))
     result = run_hold(spec, _load_config(args.config))
     if args.plot:
         from hrc.plots import plot_hold
@@ -187,6 +254,13 @@ def _run_summary(args: argparse.Namespace) -> dict[str, Any]:
     from hrc.experiments.summary import run_summary
 
     return run_summary(args.out, _load_config(args.config), progress=sys.stderr)
+
+
+def _run_config_show(args: argparse.Namespace) -> str:
+    header = ("# Rob@Work 3 on a moving floor: every parameter of the simulated robot, its\n"
+              "# sensors and the world (SI units). Written by `hrc config show`; pass an edited\n"
+              "# copy with --config. Unknown keys and out-of-range values are errors.\n")
+    return header + to_toml(_load_config(args.config)) + "\n"
 
 
 def _render_summary(report: dict[str, Any]) -> str:
@@ -218,7 +292,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hrc: interrupted; results written so far are kept", file=sys.stderr)
         return 130
-    if args.json:
+    if getattr(args, "json", False):
         print(json.dumps(metrics, default=_json_default))
     else:
         print(getattr(args, "render", _render_metrics)(metrics))

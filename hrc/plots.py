@@ -112,3 +112,42 @@ def plot_crossing_matrix(metrics: dict[str, dict], headings_deg: tuple[float, ..
     ax.set_ylabel("max deviation [mm]")
     ax.legend(fontsize=8)
     _save(fig, path)
+
+
+def plot_sensing(run: dict, path: str | Path) -> None:
+    """Belt speed estimate vs truth, the belt-edge estimate vs truth, and the drive."""
+    log, m = run["log"], run["metrics"]
+    schedule = run["surface"].belts[0].speed
+    t = log["sense_t_s"]
+    fig, (ax_v, ax_e, ax_y) = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    truth = np.array([schedule.speed_at(x) for x in t])
+    estimate, sigma = log["speed_estimate_m_s"], log["speed_sigma_m_s"]
+    ax_v.plot(t, 1000 * truth, "k", lw=1, label="true belt speed")
+    ax_v.plot(t, 1000 * estimate, "tab:blue", lw=1, label="estimate")
+    ax_v.fill_between(t, 1000 * (estimate - 2 * sigma), 1000 * (estimate + 2 * sigma),
+                      color="tab:blue", alpha=0.2, label="2 sigma")
+    _shade(ax_v, t, ~log["speed_fresh"], "stale (no fresh encoder data)")
+    ax_v.set_ylim(-20, 1000 * max(float(truth.max()), 0.05) * 1.4)
+    ax_v.set_ylabel("belt speed [mm/s]")
+    ax_v.set_title(f"Sensing: speed RMS error {m['speed_rms_error_mm_s']:.2f} mm/s, "
+                   f"stop / start detected after {m['stop_detection_delay_s'] or 0:.2f} / "
+                   f"{m['start_detection_delay_s'] or 0:.2f} s")
+    ax_v.legend(loc="upper right", fontsize=8)
+    edges = log["edge_offset_m"] + m["map_error_m"]
+    for i, name in enumerate(("alpha_b", "beta_b")):
+        truth_y = (0.0, run["surface"].belts[0].width_m)[i]
+        ax_e.plot(t, _mm(np.abs(edges[:, i] - truth_y)), label=f"|{name} estimate - truth|")
+    if "edge_update_t_s" in log:
+        ax_e.plot(log["edge_update_t_s"], np.full(len(log["edge_update_t_s"]), 2e-3), "|",
+                  color="tab:red", ms=10, label="line updates")
+    ax_e.set_yscale("log")
+    ax_e.set_ylim(bottom=DEVIATION_FLOOR_MM)
+    ax_e.set_ylabel("edge error [mm]")
+    ax_e.legend(loc="upper right", fontsize=8)
+    ax_y.plot(log["t_s"], log["pose"][:, 1], label="robot centre y")
+    ax_y.axhspan(0.0, run["surface"].belts[0].width_m, color="tab:orange", alpha=0.15,
+                 label="belt")
+    ax_y.set_ylabel("y_W [m]")
+    ax_y.set_xlabel("time [s]")
+    ax_y.legend(loc="upper right", fontsize=8)
+    _save(fig, path)

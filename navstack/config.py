@@ -182,3 +182,28 @@ def load_toml(cls: type[T], path: str | Path, section: str | None = None) -> T:
             raise ConfigError(f"{path}: missing table [{section}]")
         data = data[section]
     return from_table(cls, data, str(path), f"{section}." if section else "")
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)
+
+
+def to_toml(config: StrictConfig, table: str = "") -> str:
+    """A config as TOML, each key commented with its unit and description; loads back equal."""
+    scalars, tables = [], []
+    for f in dataclasses.fields(config):  # type: ignore[arg-type]
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            tables.append(to_toml(value, f"{table}.{f.name}" if table else f.name))
+            continue
+        note = ", ".join(p for p in (f.metadata.get("unit") and f"in {f.metadata['unit']}",
+                                     f.metadata.get("doc")) if p)
+        scalars.append(f"{f.name} = {_toml_value(value)}" + (f"  # {note}" if note else ""))
+    head = [f"[{table}]"] if table and scalars else []
+    return "\n\n".join(p for p in ["\n".join(head + scalars), *tables] if p)

@@ -6,6 +6,9 @@ fixed dt in between. The pose the tracker sees is chosen by ``localization``:
 * ``truth``    - the simulator's ground truth (ideal localization);
 * ``odometry`` - wheel odometry, which cannot see the belt: the nominal architecture.
 
+What the controller knows of the floor is chosen by ``sensing`` (:mod:`floor_model`): the
+true floor (``ideal``) or the robot's estimate from its simulated sensors (``sensed``).
+
 Everything is logged at every world step for metrics and figures.
 """
 
@@ -15,36 +18,19 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from hrc.experiments.floor_model import make_floor_model
 from hrc.world.physics import MovingFloorWorld, WorldConfig
+from hrc.world.sensors import SensorsConfig
 from navstack.config import StrictConfig, param
 from navstack.controller import ControllerConfig, SwerveController
 from navstack.geometry import FloatArray, Pose2D
 from navstack.odometry import WheelOdometry
 from navstack.robot import ROB_AT_WORK_3, SwerveGeometry
+from navstack.sensing.belt_perception import BeltPerceptionConfig
 from navstack.surface import Surface
 from navstack.tracking import PoseTracker, Reference, TrackerConfig
 
 LOCALIZATIONS = ("truth", "odometry")
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """What every experiment run chooses: the architecture, the pose source, the seed, the belt.
-
-    ``localization = None`` means ground truth for the compensated robot and odometry for the
-    nominal architecture (which has nothing else).
-    """
-
-    compensation: bool = True
-    localization: str | None = None
-    seed: int = 0
-    belt_width_m: float = 2.0
-
-    @property
-    def resolved_localization(self) -> str:
-        if self.localization is not None:
-            return self.localization
-        return "truth" if self.compensation else "odometry"
 
 
 @dataclass(frozen=True)
@@ -54,8 +40,48 @@ class SimulationConfig(StrictConfig):
     control_rate_hz: float = param(100.0, gt=0.0, le=1000.0, unit="Hz")
     geometry: SwerveGeometry = ROB_AT_WORK_3
     world: WorldConfig = WorldConfig()
+    sensors: SensorsConfig = SensorsConfig()
     controller: ControllerConfig = ControllerConfig()
+    perception: BeltPerceptionConfig = BeltPerceptionConfig()
     tracker: TrackerConfig = TrackerConfig()
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What every experiment run chooses: architecture, pose source, sensing, seed, belt.
+
+    ``localization = None`` means ground truth for the compensated robot and odometry for the
+    nominal architecture (which has nothing else). The nominal architecture does not use the
+    floor model, so it always runs with ``ideal`` sensing (nothing to render).
+    """
+
+    compensation: bool = True
+    localization: str | None = None
+    sensing: str = "sensed"
+    seed: int = 0
+    belt_width_m: float = 2.0
+    map_error_m: float = 0.0
+    packet_loss: float = 0.0
+    outage_s: float = 0.0
+    outage_start_s: float = 10.0
+
+    @property
+    def resolved_localization(self) -> str:
+        if self.localization is not None:
+            return self.localization
+        return "truth" if self.compensation else "odometry"
+
+    @property
+    def resolved_sensing(self) -> str:
+        return self.sensing if self.compensation else "ideal"
+
+    def configure(self, config: SimulationConfig) -> SimulationConfig:
+        """The configuration with this run's compensation switch and link conditions."""
+        comp = replace(config.controller.compensation, enabled=self.compensation)
+        link = replace(config.sensors.belt_encoder, packet_loss=self.packet_loss,
+                       outage_s=self.outage_s, outage_start_s=self.outage_start_s)
+        return replace(config, controller=replace(config.controller, compensation=comp),
+                       sensors=replace(config.sensors, belt_encoder=link))
 
 
 @dataclass
@@ -90,12 +116,6 @@ class RunLog:
         return out
 
 
-def with_compensation(config: SimulationConfig, enabled: bool) -> SimulationConfig:
-    """The same configuration with Algorithm 1 switched on or off."""
-    comp = replace(config.controller.compensation, enabled=enabled)
-    return replace(config, controller=replace(config.controller, compensation=comp))
-
-
 def points_in_world(poses: np.ndarray, points_r: np.ndarray) -> np.ndarray:
     """Robot-frame points at each pose (N, 3) in W: shape (N, K, 2)."""
     c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
@@ -104,14 +124,18 @@ def points_in_world(poses: np.ndarray, points_r: np.ndarray) -> np.ndarray:
 
 
 def simulate(reference: Reference, surface: Surface, initial_pose_w: Pose2D,
-             duration_s: float, config: SimulationConfig, localization: str,
-             rng: np.random.Generator,
+             duration_s: float, config: SimulationConfig, spec: RunSpec,
              initial_steer_rad: FloatArray | None = None) -> dict[str, np.ndarray]:
     """Run the closed loop for ``duration_s`` and return the log as arrays."""
+    localization = spec.resolved_localization
     if localization not in LOCALIZATIONS:
         raise ValueError(f"localization: expected one of {LOCALIZATIONS}, got {localization!r}")
-    world = MovingFloorWorld(config.world, config.geometry, surface, initial_pose_w, rng,
+    config = spec.configure(config)
+    world_rng, sensor_rng = np.random.default_rng(spec.seed).spawn(2)
+    world = MovingFloorWorld(config.world, config.geometry, surface, initial_pose_w, world_rng,
                              initial_steer_rad)
+    floor = make_floor_model(spec.resolved_sensing, surface, config.sensors, config.perception,
+                             spec.map_error_m, sensor_rng)
     controller = SwerveController(config.geometry, config.controller, surface)
     tracker = PoseTracker(reference, config.tracker)
     odometry = WheelOdometry(config.geometry, initial_pose_w)
@@ -128,10 +152,12 @@ def simulate(reference: Reference, surface: Surface, initial_pose_w: Pose2D,
             wheels = world.measure_wheels()
             odom_pose = odometry.update(t, wheels)
             estimate = world.pose_w if localization == "truth" else odom_pose
+            # velocity for optic flow: ground truth until the EKF estimates it (issue 4)
+            controller.surface = floor.update(t, world, estimate, world.twist_w)
             twist_r = tracker.twist_command(t, estimate)
             commands = controller.command(t, estimate, twist_r, wheels, control_period_s)
             next_control_s += control_period_s
         assert commands is not None
         world.step(commands.steer_rate_rad_s, commands.drive_rate_rad_s)
         log.record(world, estimate, commands.drive_rate_rad_s)
-    return log.arrays(config.geometry, surface)
+    return {**log.arrays(config.geometry, surface), **floor.arrays()}

@@ -18,7 +18,6 @@ from hrc.experiments.closed_loop import (
     RunSpec,
     SimulationConfig,
     simulate,
-    with_compensation,
 )
 from navstack.geometry import Pose2D
 from navstack.surface import Belt, SpeedSchedule, Surface
@@ -67,12 +66,10 @@ def crossing_path(spec: CrossingSpec) -> StraightLine:
 def run_crossing(spec: CrossingSpec, config: SimulationConfig | None = None) -> dict:
     """Run one crossing; return metrics (JSON-ready) and the log (for figures)."""
     config = config or SimulationConfig()
-    config = with_compensation(config, spec.compensation)
     surface = Surface((Belt(Pose2D(0.0, 0.0, 0.0), spec.belt_width_m, belt_schedule(spec)),))
     path = crossing_path(spec)
     wheels_along_path = np.full(4, math.radians(-spec.heading_deg))
-    log = simulate(path, surface, path.start_w, path.duration_s + spec.settle_s, config,
-                   spec.resolved_localization, np.random.default_rng(spec.seed),
+    log = simulate(path, surface, path.start_w, path.duration_s + spec.settle_s, config, spec,
                    initial_steer_rad=wheels_along_path)
     metrics = crossing_metrics(log, path, spec)
     return {"metrics": metrics, "log": log, "path": path, "surface": surface}

@@ -20,7 +20,6 @@ from hrc.experiments.closed_loop import (
     RunSpec,
     SimulationConfig,
     simulate,
-    with_compensation,
 )
 from navstack.geometry import Pose2D, clip_polygon_halfplane, polygon_area, wrap_angle
 from navstack.robot import SwerveGeometry
@@ -65,15 +64,14 @@ def pose_with_overlap(geometry: SwerveGeometry, overlap: float, heading_rad: flo
 
 def run_hold(spec: HoldSpec, config: SimulationConfig | None = None) -> dict:
     """Run one hold; return metrics (JSON-ready) and the log (for figures)."""
-    config = with_compensation(config or SimulationConfig(), spec.compensation)
+    config = config or SimulationConfig()
     geometry = config.geometry
     belt = Belt(Pose2D(0.0, 0.0, 0.0), spec.belt_width_m, SpeedSchedule.ramp_on(
         spec.belt_speed_m_s, at_s=0.0, ramp_s=spec.belt_start_ramp_s))
     surface = Surface((belt,))
     pose = pose_with_overlap(geometry, spec.overlap, math.radians(spec.heading_deg))
     wheels_along_belt = np.full(4, wrap_angle(-pose.theta))
-    log = simulate(HoldPose(pose), surface, pose, spec.duration_s, config,
-                   spec.resolved_localization, np.random.default_rng(spec.seed),
+    log = simulate(HoldPose(pose), surface, pose, spec.duration_s, config, spec,
                    initial_steer_rad=wheels_along_belt)
     metrics = hold_metrics(log, pose, spec, overlap_fraction(geometry, pose))
     return {"metrics": metrics, "log": log, "pose": pose, "surface": surface}

@@ -25,6 +25,7 @@ import navstack
 from hrc.experiments.closed_loop import SimulationConfig
 from hrc.experiments.crossing import CrossingSpec, crossing_path, run_crossing
 from hrc.experiments.hold import HoldSpec, pose_with_overlap, run_hold
+from hrc.experiments.sensing import SensingSpec, run_sensing, sensing_setup
 from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz
 
 HEADINGS_DEG = (0.0, 30.0, 45.0, 90.0, 135.0, 180.0)
@@ -37,7 +38,7 @@ PAPER_HOLD_MEAN_DEVIATION_M = 0.02
 @dataclass(frozen=True)
 class PlannedRun:
     name: str
-    spec: CrossingSpec | HoldSpec
+    spec: CrossingSpec | HoldSpec | SensingSpec
 
 
 def planned_runs() -> list[PlannedRun]:
@@ -56,9 +57,19 @@ def planned_runs() -> list[PlannedRun]:
         PlannedRun("crossing_stop_restart_alg1", CrossingSpec(belt_stop_at_s=5.0,
                                                               belt_restart_at_s=8.0)),
     ]
+    runs += [
+        PlannedRun("crossing_ideal_sensing_alg1", CrossingSpec(sensing="ideal")),
+        PlannedRun("crossing_map_error_alg1", CrossingSpec(map_error_m=0.05)),
+    ]
     for overlap in HOLD_OVERLAPS:
         runs.append(PlannedRun(f"hold_o{overlap:g}_alg1", HoldSpec(overlap=overlap)))
-    runs.append(PlannedRun("hold_o0.5_nominal", HoldSpec(overlap=0.5, compensation=False)))
+    runs += [
+        PlannedRun("hold_o0.5_nominal", HoldSpec(overlap=0.5, compensation=False)),
+        PlannedRun("hold_o0.5_lossy_link_alg1", HoldSpec(packet_loss=0.2, outage_s=2.0)),
+        PlannedRun("sensing", SensingSpec()),
+        PlannedRun("sensing_map_error", SensingSpec(map_error_m=0.05)),
+        PlannedRun("sensing_lossy_link", SensingSpec(packet_loss=0.2, outage_s=2.0)),
+    ]
     return runs
 
 
@@ -98,6 +109,8 @@ def _load_stored(folder: Path, run: PlannedRun, fingerprint: str) -> dict | None
 def _execute(run: PlannedRun, config: SimulationConfig) -> dict:
     if isinstance(run.spec, CrossingSpec):
         return run_crossing(run.spec, config)
+    if isinstance(run.spec, SensingSpec):
+        return run_sensing(run.spec, config)
     return run_hold(run.spec, config)
 
 
@@ -105,6 +118,8 @@ def _attach_geometry(run: PlannedRun, result: dict, config: SimulationConfig) ->
     """Re-derive what figures need beside the log (the path, the held pose)."""
     if isinstance(run.spec, CrossingSpec):
         result["path"] = crossing_path(run.spec)
+    elif isinstance(run.spec, SensingSpec):
+        result["surface"], result["path"] = sensing_setup(run.spec)
     else:
         result["pose"] = pose_with_overlap(config.geometry, run.spec.overlap,
                                            np.radians(run.spec.heading_deg))
@@ -135,12 +150,13 @@ def run_all(out: Path, config: SimulationConfig, progress: TextIO | None) -> dic
 
 
 def run_summary(out: Path, config: SimulationConfig, progress: TextIO | None = None) -> dict:
-    from hrc.plots import plot_crossing, plot_crossing_matrix, plot_hold
+    from hrc.plots import plot_crossing, plot_crossing_matrix, plot_hold, plot_sensing
 
     results = run_all(out, config, progress)
     plot_crossing([results["crossing_a90_h0_alg1"], results["crossing_a90_h0_nominal"]],
                   out / "crossing.png")
     plot_hold([results["hold_o0.5_alg1"], results["hold_o0.5_nominal"]], out / "hold.png")
+    plot_sensing(results["sensing_lossy_link"], out / "sensing.png")
     plot_crossing_matrix({n: r["metrics"] for n, r in results.items()}, HEADINGS_DEG,
                          APPROACHES_DEG, out / "crossing_matrix.png")
     report = summarise({name: r["metrics"] for name, r in results.items()})
@@ -164,9 +180,11 @@ def summarise(metrics: dict[str, dict]) -> dict:
                 "nominal_transition_force_n": nominal["transition_peak_wheel_force_n"],
                 "force_ratio": alg1["transition_peak_wheel_force_n"]
                 / nominal["transition_peak_wheel_force_n"]})
-    variants = {name: metrics[name] for name in ("crossing_belt0.2_alg1", "crossing_reversed_alg1",
-                                                 "crossing_stop_restart_alg1")}
+    variants = {name: metrics[name] for name in (
+        "crossing_belt0.2_alg1", "crossing_reversed_alg1", "crossing_stop_restart_alg1",
+        "crossing_ideal_sensing_alg1", "crossing_map_error_alg1")}
     holds = {name: m for name, m in metrics.items() if name.startswith("hold_")}
+    sensing = {name: m for name, m in metrics.items() if name.startswith("sensing")}
     hold = metrics["hold_o0.5_alg1"]
     checks = {
         "crossing_alg1_max_deviation_below_0.04_m": all(
@@ -180,8 +198,22 @@ def summarise(metrics: dict[str, dict]) -> dict:
         "hold_mean_deviation_below_0.005_m": hold["mean_deviation_m"] < 0.005,
         "belt_variants_below_0.04_m": all(
             v["max_deviation_m"] < PAPER_CROSSING_MAX_DEVIATION_M for v in variants.values()),
+        "speed_rms_error_at_most_2_mm_s": metrics["sensing"]["speed_rms_error_mm_s"] <= 2.0,
+        "stop_and_start_detected_within_0.3_s": all(
+            m["stop_detection_delay_s"] is not None and m["stop_detection_delay_s"] <= 0.3
+            and m["start_detection_delay_s"] is not None and m["start_detection_delay_s"] <= 0.3
+            for m in sensing.values()),
+        "no_stale_fresh_reports_on_a_lossy_link": all(
+            m["stale_fresh_reports"] == 0 for m in sensing.values()),
+        "hold_with_lossy_link_below_0.02_m":
+            metrics["hold_o0.5_lossy_link_alg1"]["mean_deviation_m"] < PAPER_HOLD_MEAN_DEVIATION_M,
+        "every_transition_has_a_line_update": all(
+            m["transitions_without_line_update"] == 0 for m in sensing.values()),
+        "edge_error_after_update_below_0.01_m_with_0.05_m_map_error":
+            metrics["sensing_map_error"]["line_location_error_after_update_m"] < 0.01,
     }
-    return {"checks": checks, "crossing_matrix": matrix, "variants": variants, "holds": holds}
+    return {"checks": checks, "crossing_matrix": matrix, "variants": variants, "holds": holds,
+            "sensing": sensing}
 
 
 def render_markdown(report: dict) -> str:
@@ -203,6 +235,11 @@ def render_markdown(report: dict) -> str:
         f"| {100 * hold['mean_deviation_m']:.4f} cm |",
         f"| hold, nominal: mean deviation, mean wheel force | - "
         f"| {nominal_hold['mean_deviation_m']:.2f} m, {nominal_hold['mean_wheel_force_n']:.0f} N |",
+        f"| belt-speed estimate, steady running: RMS error | raw encoder sigma 1.7 mm/s "
+        f"| {report['sensing']['sensing']['speed_rms_error_mm_s']:.2f} mm/s |",
+        f"| belt-line updates per static/dynamic transition | median 1.5, >= 1 in every trial "
+        f"| median {report['sensing']['sensing']['line_updates_per_transition_median']:g}, "
+        f"min {min(report['sensing']['sensing']['line_updates_per_transition'])} |",
         "", "## Checks", "",
     ]
     lines += [f"- [{'x' if ok else ' '}] {name}" for name, ok in report["checks"].items()]
@@ -228,6 +265,20 @@ def render_markdown(report: dict) -> str:
                      f"| {1000 * m['max_deviation_m']:.3f} | {m['peak_wheel_force_n']:.1f} "
                      f"| {'-' if on is None else f'{on:.3f}'} "
                      f"| {'-' if off is None else f'{off:.4f}'} |")
+    lines += ["", "## Sensing the line (belt 78.9 mm/s, stop at 25 s, restart at 35 s)", "",
+              "| run | speed RMS mm/s | stop / start detected s | stale fresh reports "
+              "| transitions (without update) | updates per transition, median "
+              "| edge error after update mm | optic-flow RMS, robot still mm/s |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for name, m in report["sensing"].items():
+        flow = m.get("flow_speed_rms_error_robot_still_mm_s")
+        lines.append(
+            f"| {name} | {m['speed_rms_error_mm_s']:.2f} | {m['stop_detection_delay_s']:.2f} / "
+            f"{m['start_detection_delay_s']:.2f} | {m['stale_fresh_reports']} "
+            f"| {m['transitions']} ({m['transitions_without_line_update']}) "
+            f"| {m['line_updates_per_transition_median']:g} "
+            f"| {1000 * m['line_location_error_after_update_m']:.2f} "
+            f"| {'-' if flow is None else f'{flow:.2f}'} |")
     lines += ["", "Figures: `crossing.png` (Fig. 4), `hold.png` (Fig. 7), "
-              "`crossing_matrix.png`.", ""]
+              "`crossing_matrix.png`, `sensing.png` (lossy link, outage at 10 s).", ""]
     return "\n".join(lines)

@@ -17,7 +17,7 @@ millimetre with a sub-pixel line fit; and the belt's own motion between frames
 view (0.5 m) would coarsen the image to 7.8 mm per px, show several slats and both floors at
 once, and its 4x larger patch would not extend the flow range in m/s.
 
-Camera model: see :class:`navstack.sensing.belt_edge.CameraModel`. Frame C has the pose of the
+Camera model: see :class:`navstack.sensing.camera.CameraModel`. Frame C has the pose of the
 mount in W (mounts keep the robot's heading); the image is the floor seen from above, row 0 at
 the +x_C edge and column 0 at the +y_C edge, so ``x_C = (c - row) s`` and ``y_C = (c - col) s``
 with c = (N - 1) / 2 and s = field of view / N.
@@ -52,11 +52,9 @@ import numpy as np
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
 from navstack.geometry import FloatArray, Pose2D, Twist2D, rotation
-from navstack.sensing.camera import CameraModel
+from navstack.sensing.camera import CORNER_MOUNTS_R, CameraModel
 from navstack.sensing.messages import FloorImage
 from navstack.surface import Belt, Surface
-
-CORNER_MOUNTS_R = ((0.45, 0.22), (0.45, -0.22), (-0.45, 0.22), (-0.45, -0.22))  # FL FR BL BR
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,9 @@ from numpy.typing import ArrayLike
 
 from navstack.geometry import FloatArray
 
+# Rob@Work 3 optic-flow cameras, one near each corner of the base, in R (m): FL, FR, BL, BR
+CORNER_MOUNTS_R = ((0.45, 0.22), (0.45, -0.22), (-0.45, 0.22), (-0.45, -0.22))
+
 
 @dataclass(frozen=True)
 class CameraModel:

@@ -85,3 +85,27 @@ def test_help_explains_units():
     result = _hrc("experiment", "crossing", "--help")
     assert result.returncode == 0
     assert "m/s" in result.stdout and "deg" in result.stdout
+
+
+def test_config_show_reproduces_the_shipped_file_and_loads_back(tmp_path):
+    result = _hrc("config", "show")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout == SHIPPED_CONFIG.read_text()
+    edited = tmp_path / "robot.toml"
+    edited.write_text(result.stdout.replace("lookahead_s = 0.04", "lookahead_s = 0.02"))
+    assert load_toml(SimulationConfig, edited).controller.compensation.lookahead_s == 0.02
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["experiment", "sensing", "--packet-loss", "1.0"], "--packet-loss"),
+    (["experiment", "sensing", "--packet-loss", "-0.1"], "--packet-loss"),
+    (["experiment", "sensing", "--outage-s", "-2"], "--outage-s"),
+    (["experiment", "sensing", "--outage-s", "nan"], "--outage-s"),
+    (["experiment", "sensing", "--map-error-m", "nan"], "--map-error-m"),
+    (["experiment", "hold", "--sensing", "psychic"], "--sensing"),
+])
+def test_bad_sensing_input_is_one_line_and_exit_code_2(args, fragment):
+    result = _hrc(*args)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0] and "Traceback" not in result.stderr

@@ -1,0 +1,52 @@
+"""The robot's line sensors in the simulator, each on its own clock.
+
+The off-board belt encoder streams over the wireless link (30 Hz, :mod:`belt_encoder`); the
+four downward cameras take a frame together at 6 Hz (:mod:`floor_camera`). ``poll`` is called
+every control cycle and returns what has arrived since the last call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hrc.world.belt_encoder import BeltEncoderConfig, BeltEncoderLink
+from hrc.world.floor_camera import FloorCamera, FloorCameraConfig
+from navstack.config import StrictConfig
+from navstack.errors import ConfigError
+from navstack.geometry import Pose2D, Twist2D
+from navstack.sensing.messages import BeltSpeedMessage, FloorImage
+from navstack.surface import Surface
+
+
+@dataclass(frozen=True)
+class SensorsConfig(StrictConfig):
+    belt_encoder: BeltEncoderConfig = BeltEncoderConfig()
+    floor_camera: FloorCameraConfig = FloorCameraConfig()
+
+
+@dataclass(frozen=True)
+class SensorReadings:
+    belt_speed: tuple[BeltSpeedMessage, ...]
+    images: tuple[FloorImage, ...]
+
+
+class SimulatedSensors:
+    """Belt encoder on the first belt of the true surface, and the floor cameras."""
+
+    def __init__(self, config: SensorsConfig, surface: Surface, rng: np.random.Generator) -> None:
+        if not surface.belts:
+            raise ConfigError("sensors: expected a surface with at least one belt")
+        encoder_rng, camera_rng = rng.spawn(2)
+        self.encoder = BeltEncoderLink(config.belt_encoder, surface.belts[0].speed, encoder_rng)
+        self.cameras = FloorCamera(config.floor_camera, surface, camera_rng)
+        self._frame_period_s = config.floor_camera.period_s
+        self._next_frame_s = 0.0
+
+    def poll(self, t_s: float, robot_pose_w: Pose2D, robot_twist_w: Twist2D) -> SensorReadings:
+        images: tuple[FloorImage, ...] = ()
+        if t_s + 1e-9 >= self._next_frame_s:
+            images = self.cameras.capture(robot_pose_w, t_s, robot_twist_w)
+            self._next_frame_s += self._frame_period_s
+        return SensorReadings(tuple(self.encoder.poll(t_s)), images)

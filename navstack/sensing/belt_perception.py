@@ -1,0 +1,108 @@
+"""The robot's model of the moving floor, from its own sensors.
+
+Unhelkar et al. (IEEE RAM 2018), "Sensing the Assembly Line": the belt speed arrives from an
+off-board encoder over a wireless link; the belt's location comes from the static map and is
+corrected by belt edges seen in the four downward cameras; optic flow gives a second, local
+measure of the surface motion under each camera. This module only wires the estimators
+together and hands the controller a :class:`Surface` it can use for Algorithm 1::
+
+    surface(t) = the map's belt, its edges at the estimated alpha_b, beta_b,
+                 moving at the estimated belt speed v_hat(t) (held, with growing sigma, when
+                 the encoder stream goes stale)
+
+Per wheel "on the belt?" then follows from this estimated map and the pose estimate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from navstack.config import StrictConfig, param
+from navstack.geometry import Pose2D, Twist2D
+from navstack.sensing.belt_edge import (
+    BeltEdgeConfig,
+    BeltEdgeEstimator,
+    EdgeDetectorConfig,
+    EdgeUpdate,
+)
+from navstack.sensing.belt_speed import (
+    BeltSpeedEstimate,
+    BeltSpeedEstimator,
+    BeltSpeedEstimatorConfig,
+)
+from navstack.sensing.camera import CORNER_MOUNTS_R, CameraModel
+from navstack.sensing.messages import BeltSpeedMessage, FloorImage
+from navstack.sensing.optic_flow import OpticFlowConfig, SurfaceFlowSensor, SurfaceMotion
+from navstack.surface import Belt, SpeedSchedule, Surface
+
+
+@dataclass(frozen=True)
+class BeltPerceptionConfig(StrictConfig):
+    speed: BeltSpeedEstimatorConfig = BeltSpeedEstimatorConfig()
+    edges: BeltEdgeConfig = BeltEdgeConfig()
+    detector: EdgeDetectorConfig = EdgeDetectorConfig()
+    optic_flow: OpticFlowConfig = OpticFlowConfig()
+    camera_image_px: int = param(64, ge=8, le=1024, unit="px")
+    camera_field_of_view_m: float = param(0.2, gt=0.0, le=2.0, unit="m")
+    camera_mounts_r: tuple[tuple[float, float], ...] = param(
+        CORNER_MOUNTS_R, unit="m", doc="camera positions in R, as calibrated on the robot")
+    pose_sigma_m: float = param(0.0, ge=0.0, unit="m",
+                                doc="1-sigma of the pose estimate used for edge updates")
+    pose_sigma_rad: float = param(0.0, ge=0.0, unit="rad")
+
+    @property
+    def camera(self) -> CameraModel:
+        return CameraModel(self.camera_image_px, self.camera_field_of_view_m)
+
+
+@dataclass(frozen=True)
+class ImageResult:
+    """What one camera frame gave: edge updates and the surface motion under the camera."""
+
+    edge_updates: tuple[EdgeUpdate, ...]
+    motion: SurfaceMotion | None
+
+
+class BeltPerception:
+    """Belt speed, belt edges and surface motion for one belt, from the robot's sensors."""
+
+    def __init__(self, belt_map: Belt, config: BeltPerceptionConfig) -> None:
+        self.config = config
+        self.camera = config.camera
+        self.speed_estimator = BeltSpeedEstimator(config.speed)
+        self.edge_estimator = BeltEdgeEstimator(belt_map, config.edges)
+        self.flow_sensors = [SurfaceFlowSensor(self.camera, config.optic_flow)
+                             for _ in config.camera_mounts_r]
+        self._pose_cov = np.diag([config.pose_sigma_m**2, config.pose_sigma_m**2,
+                                  config.pose_sigma_rad**2])
+
+    def on_belt_speed(self, message: BeltSpeedMessage) -> bool:
+        return self.speed_estimator.update(message)
+
+    def camera_pose_w(self, camera: int, robot_pose_w: Pose2D) -> Pose2D:
+        x, y = self.config.camera_mounts_r[camera]
+        return robot_pose_w.compose(Pose2D(x, y, 0.0))
+
+    def on_floor_image(self, image: FloorImage, robot_pose_w: Pose2D,
+                       robot_twist_w: Twist2D) -> ImageResult:
+        """Fuse one camera frame, given the robot's pose and velocity estimates at its stamp."""
+        pose = self.camera_pose_w(image.camera, robot_pose_w)
+        updates = self.edge_estimator.observe(image.pixels, self.camera, pose, self._pose_cov,
+                                              self.config.detector)
+        arm = pose.position - robot_pose_w.position
+        camera_velocity = robot_twist_w.linear + robot_twist_w.omega * np.array([-arm[1], arm[0]])
+        motion = self.flow_sensors[image.camera].update(image.stamp_s, image.pixels, pose,
+                                                        camera_velocity)
+        return ImageResult(tuple(updates), motion)
+
+    def speed(self, t_s: float) -> BeltSpeedEstimate:
+        return self.speed_estimator.estimate(t_s)
+
+    def surface(self, t_s: float) -> Surface:
+        """The floor as the robot believes it at ``t_s``, for Algorithm 1."""
+        belt = self.edge_estimator.estimated_belt()
+        speed = SpeedSchedule.constant(self.speed(t_s).speed_m_s)
+        return Surface((Belt(belt.frame_w, belt.width_m, speed, belt.start_m, belt.end_m,
+                             belt.name),))
