@@ -9,12 +9,10 @@ core) of a full crossing run.
 
 from __future__ import annotations
 
-import argparse
-import json
-import statistics
 import time
 
 import numpy as np
+from timing import median_s, parse_repeats, report
 
 from hrc.experiments.closed_loop import SimulationConfig
 from hrc.experiments.crossing import CrossingSpec, run_crossing
@@ -24,19 +22,8 @@ from navstack.geometry import Pose2D, Twist2D
 from navstack.surface import Belt, SpeedSchedule, Surface
 
 
-def _median_s(fn, repeats: int) -> float:
-    samples = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        samples.append(time.perf_counter() - start)
-    return statistics.median(samples)
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=2000, help="samples per micro-benchmark")
-    args = parser.parse_args()
+    repeats = parse_repeats(__doc__.splitlines()[0], 2000)
     config = SimulationConfig()
     surface = Surface((Belt(Pose2D(), 2.0, SpeedSchedule.constant(0.1)),))
     world = MovingFloorWorld(config.world, config.geometry, surface, Pose2D(0.0, 0.0, 0.3),
@@ -45,9 +32,9 @@ def main() -> None:
     wheels = world.measure_wheels()
     controller.reset(wheels)
     commands = np.full(4, 0.1), np.full(4, 1.0)
-    step_s = _median_s(lambda: world.step(*commands), args.repeats)
-    control_s = _median_s(lambda: controller.command(0.0, world.pose_w, Twist2D(0.3, 0.0, 0.0),
-                                                     wheels, 0.01), args.repeats)
+    step_s = median_s(lambda: world.step(*commands), repeats)
+    control_s = median_s(lambda: controller.command(0.0, world.pose_w, Twist2D(0.3, 0.0, 0.0),
+                                                     wheels, 0.01), repeats)
     start = time.perf_counter()
     run = run_crossing(CrossingSpec())
     crossing_wall_s = time.perf_counter() - start
@@ -59,10 +46,7 @@ def main() -> None:
         "crossing_wall_s": crossing_wall_s,
         "crossing_real_time_factor": run["metrics"]["duration_s"] / crossing_wall_s,
     }
-    width = max(map(len, result))
-    for key, value in result.items():
-        print(f"{key:<{width}}  {value:.4g}")
-    print(json.dumps(result))
+    report(result)
 
 
 if __name__ == "__main__":

@@ -10,13 +10,11 @@ optic flow of one frame pair (phase correlation + refinement).
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import statistics
 import time
 
 import numpy as np
+from timing import median_s, parse_repeats, report
 
 from hrc.world.floor_camera import FloorCamera, FloorCameraConfig
 from navstack.geometry import Pose2D, Twist2D
@@ -25,19 +23,8 @@ from navstack.sensing.optic_flow import image_shift_px
 from navstack.surface import Belt, SpeedSchedule, Surface
 
 
-def _median_s(fn, repeats: int) -> float:
-    samples = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        samples.append(time.perf_counter() - start)
-    return statistics.median(samples)
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=500, help="samples per micro-benchmark")
-    args = parser.parse_args()
+    repeats = parse_repeats(__doc__.splitlines()[0], 500)
     belt = Belt(Pose2D(0.0, 0.0, 0.25), 1.2, SpeedSchedule.constant(0.0789))
     start = time.perf_counter()
     camera = FloorCamera(FloorCameraConfig(), Surface((belt,)), np.random.default_rng(0))
@@ -52,24 +39,21 @@ def main() -> None:
     prev, nxt = camera.render(over["belt"], 1.0), camera.render(over["belt"], 1.0 + 1.0 / 6.0)
     result = {"camera_setup_ms": 1000 * setup_s}
     for name, pose in over.items():
-        result[f"render_{name}_ms"] = 1000 * _median_s(lambda p=pose: camera.render(p, 1.0),
-                                                       args.repeats)
-    result["render_motion_blur_ms"] = 1000 * _median_s(
-        lambda: blurred.render(over["edge"], 1.0, Twist2D(0.3, 0.0, 0.0)), args.repeats)
-    result["edge_detection_ms"] = 1000 * _median_s(
-        lambda: detect_edge_lines(edge_image, angle, math.radians(10.0)), args.repeats)
-    result["edge_detection_no_edge_ms"] = 1000 * _median_s(
-        lambda: detect_edge_lines(prev, angle, math.radians(10.0)), args.repeats)
-    result["estimator_observe_ms"] = 1000 * _median_s(
-        lambda: estimator.observe(edge_image, camera.camera, over["edge"]), args.repeats)
-    result["optic_flow_pair_ms"] = 1000 * _median_s(lambda: image_shift_px(prev, nxt),
-                                                    args.repeats)
-    result["optic_flow_pair_peak_only_ms"] = 1000 * _median_s(
-        lambda: image_shift_px(prev, nxt, refine_iterations=0), args.repeats)
-    width = max(map(len, result))
-    for key, value in result.items():
-        print(f"{key:<{width}}  {value:.4g}")
-    print(json.dumps(result))
+        result[f"render_{name}_ms"] = 1000 * median_s(lambda p=pose: camera.render(p, 1.0),
+                                                       repeats)
+    result["render_motion_blur_ms"] = 1000 * median_s(
+        lambda: blurred.render(over["edge"], 1.0, Twist2D(0.3, 0.0, 0.0)), repeats)
+    result["edge_detection_ms"] = 1000 * median_s(
+        lambda: detect_edge_lines(edge_image, angle, math.radians(10.0)), repeats)
+    result["edge_detection_no_edge_ms"] = 1000 * median_s(
+        lambda: detect_edge_lines(prev, angle, math.radians(10.0)), repeats)
+    result["estimator_observe_ms"] = 1000 * median_s(
+        lambda: estimator.observe(edge_image, camera.camera, over["edge"]), repeats)
+    result["optic_flow_pair_ms"] = 1000 * median_s(lambda: image_shift_px(prev, nxt),
+                                                    repeats)
+    result["optic_flow_pair_peak_only_ms"] = 1000 * median_s(
+        lambda: image_shift_px(prev, nxt, refine_iterations=0), repeats)
+    report(result)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
@@ -207,15 +208,26 @@ def _run_options(args: argparse.Namespace) -> dict[str, Any]:
     return options
 
 
+def _plots() -> Any:
+    """The figures module, imported only when a figure is asked for (matplotlib is slow)."""
+    from hrc import plots
+    return plots
+
+
+def _run_and_plot(run: Callable[..., dict], spec: Any, args: argparse.Namespace,
+                  plot: Callable[[dict, Path], None]) -> dict[str, Any]:
+    """Run one experiment with the --config given, save its --plot, return its metrics."""
+    result = run(spec, _load_config(args.config))
+    if args.plot:
+        plot(result, args.plot)
+    return result["metrics"]
+
+
 def _run_sensing(args: argparse.Namespace) -> dict[str, Any]:
     from hrc.experiments.sensing import SensingSpec, run_sensing
 
     spec = SensingSpec(belt_speed_m_s=args.belt_speed, **_run_options(args))
-    result = run_sensing(spec, _load_config(args.config))
-    if args.plot:
-        from hrc.plots import plot_sensing
-        plot_sensing(result, args.plot)
-    return result["metrics"]
+    return _run_and_plot(run_sensing, spec, args, lambda r, p: _plots().plot_sensing(r, p))
 
 
 def _run_crossing(args: argparse.Namespace) -> dict[str, Any]:
@@ -230,11 +242,8 @@ def _run_crossing(args: argparse.Namespace) -> dict[str, Any]:
                         reverse_belt=args.reverse_belt,
                         belt_stop_at_s=args.belt_stop_at, belt_restart_at_s=args.belt_restart_at,
                         belt_start_ramp_s=args.belt_start_ramp, **_run_options(args))
-    result = run_crossing(spec, _load_config(args.config))
-    if args.plot:
-        from hrc.plots import plot_crossing
-        plot_crossing([result], args.plot)
-    return result["metrics"]
+    return _run_and_plot(run_crossing, spec, args,
+                         lambda r, p: _plots().plot_crossing([r], p))
 
 
 def _run_hold(args: argparse.Namespace) -> dict[str, Any]:
@@ -243,11 +252,7 @@ def _run_hold(args: argparse.Namespace) -> dict[str, Any]:
     spec = HoldSpec(belt_speed_m_s=args.belt_speed, overlap=args.overlap,
                     heading_deg=args.heading_deg, duration_s=args.duration,
                     belt_start_ramp_s=args.belt_start_ramp, **_run_options(args))
-    result = run_hold(spec, _load_config(args.config))
-    if args.plot:
-        from hrc.plots import plot_hold
-        plot_hold([result], args.plot)
-    return result["metrics"]
+    return _run_and_plot(run_hold, spec, args, lambda r, p: _plots().plot_hold([r], p))
 
 
 def _run_summary(args: argparse.Namespace) -> dict[str, Any]:
@@ -292,10 +297,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hrc: interrupted; results written so far are kept", file=sys.stderr)
         return 130
-    if getattr(args, "json", False):
-        print(json.dumps(metrics, default=_json_default))
-    else:
-        print(getattr(args, "render", _render_metrics)(metrics))
+    try:
+        if getattr(args, "json", False):
+            print(json.dumps(metrics, default=_json_default))
+        else:
+            print(getattr(args, "render", _render_metrics)(metrics))
+        sys.stdout.flush()
+    except BrokenPipeError:     # e.g. `hrc ... | head`: the reader left, which is fine
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
 
 

@@ -113,6 +113,10 @@ class TwistFromWheels:
         self._radius = geometry.wheel_radius_m
 
     def __call__(self, steer_rad: ArrayLike, drive_rate_rad_s: ArrayLike) -> Twist2D:
-        v = wheel_velocities_from_states(steer_rad, drive_rate_rad_s, self._radius)
-        vx, vy, omega = self._pinv @ v.reshape(-1)
+        return self.from_velocities(
+            wheel_velocities_from_states(steer_rad, drive_rate_rad_s, self._radius))
+
+    def from_velocities(self, wheel_velocities_r: ArrayLike) -> Twist2D:
+        """Body twist in R from the four wheels' contact-point velocities (m/s, in R)."""
+        vx, vy, omega = self._pinv @ np.asarray(wheel_velocities_r, dtype=float).reshape(-1)
         return Twist2D(float(vx), float(vy), float(omega))

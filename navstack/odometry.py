@@ -6,15 +6,34 @@ integrated with the mid-point heading::
     theta_mid = theta + omega dt / 2,   p += R(theta_mid) (v_x, v_y) dt,   theta += omega dt
 
 Wheels measure how they roll relative to the floor under them, so on a belt odometry misses
-the belt's motion: this is the nominal architecture's blind spot (Eq. 4 of the paper adds the
-surface velocity back).
+the belt's motion: this is the nominal architecture's blind spot. Eq. 4 of the paper adds the
+surface velocity back, v_r = v_odom + v_surf; for a swerve base straddling an edge we add it
+per wheel, at each contact point, before the least-squares inverse of Eq. 1::
+
+    v_i = r_w theta_dot_i (cos psi_i, sin psi_i) + R(theta)^T v_surf^W(p_i)
 """
 
 from __future__ import annotations
 
 from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle
-from navstack.kinematics import TwistFromWheels, WheelStates
+from navstack.kinematics import TwistFromWheels, WheelStates, wheel_velocities_from_states
 from navstack.robot import SwerveGeometry
+from navstack.surface import Surface
+
+
+class RectifiedOdometry:
+    """Eq. 4: the body twist from the wheels plus the surface velocity under each of them."""
+
+    def __init__(self, geometry: SwerveGeometry) -> None:
+        self.geometry = geometry
+        self._twist_from_wheels = TwistFromWheels(geometry)
+
+    def twist_r(self, wheels: WheelStates, surface: Surface, pose_w: Pose2D,
+                t_s: float) -> Twist2D:
+        rolling = wheel_velocities_from_states(wheels.steer_rad, wheels.drive_rate_rad_s,
+                                               self.geometry.wheel_radius_m)
+        v_surf_w = surface.velocity_at(pose_w.transform(self.geometry.wheel_xy_m), t_s)
+        return self._twist_from_wheels.from_velocities(rolling + rotate(v_surf_w, -pose_w.theta))
 
 
 def integrate_twist(pose_w: Pose2D, twist_r: Twist2D, dt_s: float) -> Pose2D:

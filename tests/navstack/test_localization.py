@@ -1,0 +1,113 @@
+"""The belt EKF on synthetic features with known answers."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle
+from navstack.localization import BeltEkf, EkfConfig, canonical_line, line_of_segment
+from navstack.map import CarLine, FeatureSet, Segment, StaticMap
+from navstack.surface import Belt, SpeedSchedule
+
+ROOM = FeatureSet(
+    segments=(Segment((-6.0, -5.0), (6.0, -5.0)), Segment((6.0, -5.0), (6.0, 5.0)),
+              Segment((-6.0, -5.0), (-6.0, 5.0))),
+    corners=((-6.0, -5.0), (6.0, -5.0)))
+BELT = Belt(Pose2D(-50.0, 0.0, 0.0), 2.0, SpeedSchedule.constant(0.1))
+CAR_BOX = FeatureSet(
+    segments=(Segment((-2.25, -0.9), (2.25, -0.9)), Segment((2.25, -0.9), (2.25, 0.9))),
+    corners=((-2.25, -0.9), (2.25, -0.9)))
+CARS = CarLine(BELT, 4.5, 1.8, 6.0, first_car_x_b_m=50.0, lateral_y_b_m=1.0,
+               features_i=CAR_BOX)
+
+
+def _line_measurement(segment_w, pose, rng, sigma):
+    points_r = pose.inverse_transform(segment_w.points)
+    normal, rho = line_of_segment(points_r, np.zeros(2))
+    alpha = math.atan2(normal[1], normal[0]) + rng.normal(0, sigma[0])
+    return alpha, rho + rng.normal(0, sigma[1]), np.diag(np.square(sigma)), points_r
+
+
+def _corner_measurement(corner_w, pose, rng, sigma):
+    return pose.inverse_transform(corner_w) + rng.normal(0, sigma, 2), np.eye(2) * sigma**2
+
+
+def _drive(ekf, static_map, rng, steps=600, dt=0.04, with_cars=True, odom_bias=0.0):
+    """Drive along +x at 0.2 m/s past the car line; features every step. Returns errors."""
+    truth, p_b = Pose2D(-3.0, -2.0, 0.1), 0.0
+    twist = Twist2D(0.2, 0.0, 0.0)
+    errors, nees = [], []
+    for _ in range(steps):
+        truth = Pose2D(truth.x + dt * rotate(twist.linear, truth.theta)[0],
+                       truth.y + dt * rotate(twist.linear, truth.theta)[1], truth.theta)
+        p_b += dt * 0.1
+        noisy = Twist2D(twist.vx + rng.normal(0, 0.01) + odom_bias, twist.vy + rng.normal(0, 0.01),
+                        rng.normal(0, 0.002))
+        ekf.predict(dt, noisy, 0.1 + rng.normal(0, 0.002), 0.002)
+        for segment in static_map.features_w.segments:
+            ekf.update_line(*_line_measurement(segment, truth, rng, np.array([0.005, 0.01])))
+        for corner in static_map.features_w.corners:
+            ekf.update_corner(*_corner_measurement(np.array(corner), truth, rng, 0.01))
+        if with_cars:
+            for corner in CARS.car_features_w(0, p_b).corners:
+                ekf.update_corner(*_corner_measurement(np.array(corner), truth, rng, 0.01))
+        error = ekf.x - np.array([truth.x, truth.y, truth.theta, p_b])
+        error[2] = wrap_angle(error[2])
+        errors.append(error)
+        nees.append(ekf.nees(truth, p_b))
+    return np.array(errors), np.array(nees)
+
+
+# the odometry noise _drive draws: 1 cm/s and 2 mrad/s per 40 ms step, as diffusions
+MATCHED = EkfConfig(velocity_noise_m2_s=(0.01 * 0.04) ** 2 / 0.04,
+                    yaw_rate_noise_rad2_s=(0.002 * 0.04) ** 2 / 0.04, belt_noise_m2_s=1e-12)
+
+
+def test_straight_drive_with_static_and_car_features_is_accurate_and_consistent():
+    rng = np.random.default_rng(3)
+    static_map = StaticMap(ROOM, BELT, CARS)
+    ekf = BeltEkf(static_map, Pose2D(-3.0, -2.0, 0.1), 0.0,
+                  MATCHED)
+    errors, nees = _drive(ekf, static_map, rng)
+    assert np.sqrt(np.mean(errors[:, 0] ** 2 + errors[:, 1] ** 2)) < 0.01
+    assert np.sqrt(np.mean(errors[:, 2] ** 2)) < math.radians(0.5)
+    assert np.sqrt(np.mean(errors[:, 3] ** 2)) < 0.01
+    sampled = nees[::25]           # ~1 s apart, roughly independent
+    low, high = stats.chi2.ppf([0.025, 0.975], 4 * len(sampled)) / len(sampled)
+    assert low < sampled.mean() < high
+
+
+def test_car_features_correct_the_belt_position():
+    rng = np.random.default_rng(4)
+    static_map = StaticMap(ROOM, BELT, CARS)
+    ekf = BeltEkf(static_map, Pose2D(-3.0, -2.0, 0.1), 0.04, EkfConfig())  # p_b 4 cm off
+    errors, _ = _drive(ekf, static_map, rng, steps=100)
+    assert abs(errors[-1, 3]) < 0.01
+    no_cars = BeltEkf(static_map, Pose2D(-3.0, -2.0, 0.1), 0.04, EkfConfig())
+    errors_without, _ = _drive(no_cars, static_map, np.random.default_rng(4), steps=100,
+                               with_cars=False)
+    assert abs(errors_without[-1, 3]) > 0.03     # nothing else can see the belt position
+
+
+def test_eq2_car_pose_follows_the_estimated_belt_position():
+    ekf = BeltEkf(StaticMap(ROOM, BELT, CARS), Pose2D(), 1.5, EkfConfig())
+    pose0, pose1 = ekf.car_pose_w(0), ekf.car_pose_w(1)
+    assert pose0.x == pytest.approx(-50.0 + 1.5 + 50.0)
+    assert pose0.x - pose1.x == pytest.approx(6.0)
+    assert pose0.y == pytest.approx(1.0)
+
+
+def test_features_that_match_nothing_are_not_used():
+    ekf = BeltEkf(StaticMap(ROOM, BELT, None), Pose2D(0.0, 0.0, 0.0), 0.0, EkfConfig())
+    before = ekf.x.copy()
+    far = ekf.update_corner(np.array([1.0, 1.0]), np.eye(2) * 1e-4)   # no corner there
+    bogus = ekf.update_line(0.3, 2.0, np.diag([1e-4, 1e-4]), np.array([[2, -1], [2, 1.0]]))
+    assert far is None and bogus is None
+    assert np.array_equal(ekf.x, before)
+
+
+def test_canonical_line_has_non_negative_rho():
+    assert canonical_line(0.5, -2.0) == pytest.approx((0.5 - math.pi, 2.0))
+    assert canonical_line(0.5, 2.0) == pytest.approx((0.5, 2.0))
