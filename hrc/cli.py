@@ -165,6 +165,26 @@ def build_parser() -> argparse.ArgumentParser:
                          help="save a figure")
     sensing.set_defaults(run=_run_sensing)
 
+    localization = experiments.add_parser(
+        "localization", help="localize the robot and track the cars with the belt EKF",
+        description="On the default workstation layout, drive from Start onto the belt beside "
+                    "the passing car and back, twice, while the belt stops (20 s) and restarts "
+                    "(32 s); measure the EKF's pose, heading and car-position errors and its "
+                    "consistency (NEES). --no-rectification turns Eq. 4 off.")
+    _add_belt_speed(localization, 0.0789)
+    localization.add_argument("--no-rectification", action="store_true",
+                              help="do not add the surface velocity to odometry (Eq. 4 off)")
+    localization.add_argument("--layout", type=Path, default=None, metavar="FILE.toml",
+                              help="workstation layout (default data/layouts/workstation.toml)")
+    _add_sensing(localization)
+    localization.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
+                              help="robot and world configuration")
+    localization.add_argument("--json", action="store_true",
+                              help="print exactly one JSON object on stdout")
+    localization.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
+                              help="save a figure")
+    localization.set_defaults(run=_run_localization)
+
     summary = experiments.add_parser(
         "summary", help="the moving-floor experiments end to end, with figures and a report",
         description="Run the crossing matrix (headings x approaches, with and without "
@@ -221,6 +241,16 @@ def _run_and_plot(run: Callable[..., dict], spec: Any, args: argparse.Namespace,
     if args.plot:
         plot(result, args.plot)
     return result["metrics"]
+
+
+def _run_localization(args: argparse.Namespace) -> dict[str, Any]:
+    from hrc.experiments.localization import LocalizationSpec, run_localization
+
+    spec = LocalizationSpec(belt_speed_m_s=args.belt_speed,
+                            rectification=not args.no_rectification,
+                            layout_path=str(args.layout or ""), **_run_options(args))
+    return _run_and_plot(run_localization, spec, args,
+                         lambda r, p: _plots().plot_localization(r, p))
 
 
 def _run_sensing(args: argparse.Namespace) -> dict[str, Any]:

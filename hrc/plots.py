@@ -151,3 +151,50 @@ def plot_sensing(run: dict, path: str | Path) -> None:
     ax_y.set_xlabel("time [s]")
     ax_y.legend(loc="upper right", fontsize=8)
     _save(fig, path)
+
+
+def plot_localization(run: dict, path: str | Path) -> None:
+    """True vs estimated path and car, and the errors with their 2-sigma bounds."""
+    log, m, layout = run["log"], run["metrics"], run["layout"]
+    t, state, sigma = log["ekf_t_s"], log["ekf_state"], log["ekf_sigma"]
+    step = np.searchsorted(log["t_s"], t).clip(0, len(log["t_s"]) - 1)
+    truth = log["pose"][step]
+    fig = plt.figure(figsize=(10, 8))
+    ax_map = fig.add_subplot(2, 2, (1, 3))
+    for segment in layout.static_map().features_w.segments:
+        ax_map.plot(*segment.points.T, "k", lw=1)
+    belt = layout.belt_polygon_w()
+    ax_map.fill(belt[:, 0], belt[:, 1], color="tab:orange", alpha=0.15, label="belt")
+    for when, style in ((t[0], ":"), (t[-1], "-")):
+        k = int(np.searchsorted(t, when).clip(0, len(t) - 1))
+        corners = layout.car_corners_w(0, log["true_p_b_m"][k])
+        ax_map.plot(*np.vstack((corners, corners[:1])).T, "tab:red", ls=style,
+                    label=f"car 0 at {when:.0f} s")
+        estimated = layout.car_corners_w(0, state[k, 3])
+        ax_map.plot(*np.vstack((estimated, estimated[:1])).T, "tab:blue", ls=style, lw=0.8)
+    ax_map.plot(truth[:, 0], truth[:, 1], "k", lw=2, label="true path")
+    ax_map.plot(state[:, 0], state[:, 1], "tab:blue", lw=1, label="EKF estimate")
+    ax_map.set_aspect("equal")
+    ax_map.set_xlim(-4, 4)
+    ax_map.set_ylim(-5.5, 5.5)
+    ax_map.set_xlabel("x_W [m]")
+    ax_map.set_ylabel("y_W [m]")
+    ax_map.set_title(f"position RMSE {1000 * m['position_rmse_m']:.1f} mm, "
+                     f"car {1000 * m['car_position_rmse_m']:.1f} mm")
+    ax_map.legend(loc="lower left", fontsize=7)
+    ax_xy = fig.add_subplot(2, 2, 2)
+    for i, name in enumerate(("x", "y")):
+        ax_xy.plot(t, 1000 * (state[:, i] - truth[:, i]), label=f"{name} error")
+        ax_xy.fill_between(t, -2000 * sigma[:, i], 2000 * sigma[:, i], alpha=0.15)
+    ax_xy.set_ylabel("error [mm] (2 sigma shaded)")
+    ax_xy.legend(fontsize=8)
+    ax_pb = fig.add_subplot(2, 2, 4, sharex=ax_xy)
+    ax_pb.plot(t, 1000 * (state[:, 3] - log["true_p_b_m"]), label="p_b error")
+    ax_pb.fill_between(t, -2000 * sigma[:, 3], 2000 * sigma[:, 3], alpha=0.15)
+    ax_pb.set_ylabel("belt position error [mm]")
+    ax_pb.set_xlabel("time [s]")
+    ax_pb.set_title(f"mean NEES {m['mean_nees']:.2f} (95 % band "
+                    f"{m['nees_band_95'][0]:.2f}-{m['nees_band_95'][1]:.2f}, 4 dof)",
+                    fontsize=9)
+    ax_pb.legend(fontsize=8)
+    _save(fig, path)

@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
 from navstack.geometry import FloatArray, Pose2D, Twist2D, rotate, wrap_angle
-from navstack.map import FeatureSet, Segment, StaticMap
+from navstack.map import FeatureSet, StaticMap
 
 DOF = 4
 
@@ -61,14 +61,6 @@ class EkfConfig(StrictConfig):
     overlap_margin_m: float = param(0.3, ge=0.0, unit="m",
                                     doc="a measured segment may stick out of the mapped one")
     rectification: bool = param(True, doc="Eq. 4: add the surface velocity to odometry")
-
-
-@dataclass(frozen=True)
-class MapLine:
-    """A mapped line feature: its segment in W at p_b = 0 and how it moves with p_b."""
-
-    segment_w: Segment
-    moving: bool            # a car feature: moves with the belt
 
 
 @dataclass(frozen=True)
@@ -108,6 +100,10 @@ class BeltEkf:
                           config.initial_sigma_theta_rad**2, config.initial_sigma_p_b_m**2])
         self._last: tuple[Twist2D, float] | None = None
         self.associations: list[Association] = []
+        self._static_lines = np.array([seg.points for seg in static_map.features_w.segments]
+                                      ).reshape(-1, 2, 2)
+        self._static_corners = np.array(static_map.features_w.corners, dtype=float).reshape(-1, 2)
+        self._car_cache: tuple[range, FeatureSet] | None = None
 
     @property
     def pose_w(self) -> Pose2D:
@@ -154,12 +150,6 @@ class BeltEkf:
         I_KH = np.eye(DOF) - K @ H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
 
-    def _map_lines(self) -> list[MapLine]:
-        lines = [MapLine(s, False) for s in self.map.features_w.segments]
-        if self.map.cars is not None:
-            lines += [MapLine(s, True) for s in self._car_features().segments]
-        return lines
-
     def _car_indices(self) -> range:
         """The cars near the robot (the previous, the nearest and the next)."""
         cars = self.map.cars
@@ -169,90 +159,94 @@ class BeltEkf:
 
     def _car_features(self) -> FeatureSet:
         """Features of the nearby cars in W at p_b = 0 (shift by p_b u_b for now)."""
-        cars = self.map.cars
-        segments, corners = [], []
-        for index in self._car_indices():
-            features = cars.car_features_w(index, 0.0)
-            segments += features.segments
-            corners += features.corners
-        return FeatureSet(tuple(segments), tuple(corners))
+        indices = self._car_indices()
+        if self._car_cache is None or self._car_cache[0] != indices:
+            segments, corners = [], []
+            for index in indices:
+                features = self.map.cars.car_features_w(index, 0.0)
+                segments += features.segments
+                corners += features.corners
+            self._car_cache = (indices, FeatureSet(tuple(segments), tuple(corners)))
+        return self._car_cache[1]
 
-    def _line_prediction(self, line: MapLine) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Predicted (alpha, rho) in R, the Jacobian H (2x4) and the segment in W now."""
-        shift = self.belt_direction_w * (self.x[3] if line.moving else 0.0)
-        points = line.segment_w.points + shift
-        normal, rho_w = line_of_segment(points, self.x[:2])
-        predicted = np.array([wrap_angle(math.atan2(normal[1], normal[0]) - self.x[2]),
-                              rho_w - normal @ self.x[:2]])
-        H = np.zeros((2, DOF))
-        H[0, 2] = -1.0
-        H[1, 0:2] = -normal
-        if line.moving:
-            H[1, 3] = float(normal @ self.belt_direction_w)
-        return predicted, H, points
+    def _candidates(self, kind: str) -> tuple[FloatArray, np.ndarray]:
+        """Mapped lines (K, 2, 2) or corners (K, 2) in W now, and which move with the belt."""
+        static = self._static_lines if kind == "line" else self._static_corners
+        if self.map.cars is None:
+            return static, np.zeros(len(static), dtype=bool)
+        cars = self._car_features()
+        moving = (np.array([seg.points for seg in cars.segments]).reshape(-1, 2, 2)
+                  if kind == "line" else np.array(cars.corners).reshape(-1, 2))
+        moving = moving + self.belt_direction_w * self.x[3]
+        return (np.concatenate((static, moving)),
+                np.concatenate((np.zeros(len(static), bool), np.ones(len(moving), bool))))
 
-    def _overlaps(self, endpoints_r: FloatArray, points_w: FloatArray) -> bool:
-        measured_w = self.pose_w.transform(endpoints_r)
-        direction = points_w[1] - points_w[0]
-        length = float(np.linalg.norm(direction))
-        along = (measured_w - points_w[0]) @ (direction / length)
-        margin = self.config.overlap_margin_m
-        return bool(along.max() >= -margin and along.min() <= length + margin)
+    def _best(self, innovations: FloatArray, H: FloatArray, R: FloatArray,
+              acceptable: np.ndarray) -> int | None:
+        """Index of the candidate with the smallest Mahalanobis distance inside the gate."""
+        S = np.einsum("kij,jl,kml->kim", H, self.P, H) + R
+        d2 = np.einsum("ki,kij,kj->k", innovations, np.linalg.inv(S), innovations)
+        d2 = np.where(acceptable & (d2 < self.config.gate_chi2), d2, np.inf)
+        if len(d2) == 0 or not np.isfinite(d2.min()):
+            return None
+        return int(np.argmin(d2))
 
     def update_line(self, alpha_rad: float, rho_m: float, cov: ArrayLike,
                     endpoints_r: ArrayLike) -> Association | None:
         """Fuse one line feature measured in R; None if it matches no mapped line."""
         alpha, rho = canonical_line(alpha_rad, rho_m)
-        z = np.array([alpha, rho])
-        R = np.asarray(cov, dtype=float)
-        best = None
-        for line in self._map_lines():
-            predicted, H, points = self._line_prediction(line)
-            innovation = np.array([wrap_angle(z[0] - predicted[0]), z[1] - predicted[1]])
-            S = H @ self.P @ H.T + R
-            d2 = float(innovation @ np.linalg.solve(S, innovation))
-            if d2 < self.config.gate_chi2 and (best is None or d2 < best[0]) \
-                    and self._overlaps(np.asarray(endpoints_r, dtype=float), points):
-                best = (d2, innovation, H, line.moving)
-        if best is None:
+        points, moving = self._candidates("line")
+        if len(points) == 0:
             return None
-        self._update(best[1], best[2], R)
-        association = Association("line", best[3], best[0])
-        self.associations.append(association)
-        return association
-
-    def _corner_candidates(self) -> list[tuple[FloatArray, bool]]:
-        candidates = [(np.array(c), False) for c in self.map.features_w.corners]
-        if self.map.cars is not None:
-            shift = self.belt_direction_w * self.x[3]
-            candidates += [(np.array(c) + shift, True) for c in self._car_features().corners]
-        return candidates
+        direction = points[:, 1] - points[:, 0]
+        length = np.linalg.norm(direction, axis=1)
+        normal = np.column_stack((-direction[:, 1], direction[:, 0])) / length[:, None]
+        rho_w = np.einsum("ki,ki->k", normal, points[:, 0])
+        flip = rho_w - normal @ self.x[:2] < 0.0
+        normal[flip], rho_w[flip] = -normal[flip], -rho_w[flip]
+        predicted_alpha = np.arctan2(normal[:, 1], normal[:, 0]) - self.x[2]
+        innovations = np.column_stack((wrap_angle(alpha - predicted_alpha),
+                                       rho - (rho_w - normal @ self.x[:2])))
+        H = np.zeros((len(points), 2, DOF))
+        H[:, 0, 2] = -1.0
+        H[:, 1, 0:2] = -normal
+        H[:, 1, 3] = np.where(moving, normal @ self.belt_direction_w, 0.0)
+        measured_w = self.pose_w.transform(np.asarray(endpoints_r, dtype=float))
+        along = np.einsum("kpi,ki->kp", measured_w[None] - points[:, :1],
+                          direction / length[:, None])
+        margin = self.config.overlap_margin_m
+        overlaps = (along.max(axis=1) >= -margin) & (along.min(axis=1) <= length + margin)
+        R = np.asarray(cov, dtype=float)
+        best = self._best(innovations, H, R, overlaps)
+        return None if best is None else self._apply(
+            "line", innovations[best], H[best], R, bool(moving[best]))
 
     def update_corner(self, point_r: ArrayLike, cov: ArrayLike) -> Association | None:
         """Fuse one corner measured in R; None if it matches no mapped corner."""
-        z = np.asarray(point_r, dtype=float)
-        R = np.asarray(cov, dtype=float)
+        corners, moving = self._candidates("corner")
+        if len(corners) == 0:
+            return None
         theta = self.x[2]
         c, s = math.cos(theta), math.sin(theta)
         rot_t = np.array([[c, s], [-s, c]])
         d_rot_t = np.array([[-s, c], [-c, -s]])
-        best = None
-        for corner_w, moving in self._corner_candidates():
-            rel = corner_w - self.x[:2]
-            innovation = z - rot_t @ rel
-            H = np.zeros((2, DOF))
-            H[:, 0:2] = -rot_t
-            H[:, 2] = d_rot_t @ rel
-            if moving:
-                H[:, 3] = rot_t @ self.belt_direction_w
-            S = H @ self.P @ H.T + R
-            d2 = float(innovation @ np.linalg.solve(S, innovation))
-            if d2 < self.config.gate_chi2 and (best is None or d2 < best[0]):
-                best = (d2, innovation, H, moving)
-        if best is None:
-            return None
-        self._update(best[1], best[2], R)
-        association = Association("corner", best[3], best[0])
+        rel = corners - self.x[:2]
+        innovations = np.asarray(point_r, dtype=float) - rel @ rot_t.T
+        H = np.zeros((len(corners), 2, DOF))
+        H[:, :, 0:2] = -rot_t
+        H[:, :, 2] = rel @ d_rot_t.T
+        H[:, :, 3] = np.where(moving[:, None], rot_t @ self.belt_direction_w, 0.0)
+        R = np.asarray(cov, dtype=float)
+        best = self._best(innovations, H, R, np.ones(len(corners), dtype=bool))
+        return None if best is None else self._apply(
+            "corner", innovations[best], H[best], R, bool(moving[best]))
+
+    def _apply(self, kind: str, innovation: FloatArray, H: FloatArray, R: FloatArray,
+               moving: bool) -> Association:
+        S = H @ self.P @ H.T + R
+        d2 = float(innovation @ np.linalg.solve(S, innovation))
+        self._update(innovation, H, R)
+        association = Association(kind, moving, d2)
         self.associations.append(association)
         return association
 

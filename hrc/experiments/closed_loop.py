@@ -4,7 +4,8 @@ The robot software runs at its control rate on the simulated clock; the world st
 fixed dt in between. The pose the tracker sees is chosen by ``localization``:
 
 * ``truth``    - the simulator's ground truth (ideal localization);
-* ``odometry`` - wheel odometry, which cannot see the belt: the nominal architecture.
+* ``odometry`` - wheel odometry, which cannot see the belt: the nominal architecture;
+* ``ekf``      - the belt EKF with laser features (:mod:`localizer`), the default.
 
 What the controller knows of the floor is chosen by ``sensing`` (:mod:`floor_model`): the
 true floor (``ideal``) or the robot's estimate from its simulated sensors (``sensed``).
@@ -18,19 +19,27 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from hrc.experiments.environment import Environment, plain_hall
 from hrc.experiments.floor_model import make_floor_model
+from hrc.experiments.localizer import (
+    LOCALIZATIONS,
+    EkfLocalizer,
+    Localizer,
+    OdometryLocalizer,
+    TruthLocalizer,
+)
 from hrc.world.physics import MovingFloorWorld, WorldConfig
 from hrc.world.sensors import SensorsConfig
 from navstack.config import StrictConfig, param
 from navstack.controller import ControllerConfig, SwerveController
+from navstack.features import FeatureConfig
 from navstack.geometry import FloatArray, Pose2D
-from navstack.odometry import WheelOdometry
+from navstack.localization import EkfConfig
 from navstack.robot import ROB_AT_WORK_3, SwerveGeometry
 from navstack.sensing.belt_perception import BeltPerceptionConfig
+from navstack.sensing.laser import LaserConfig
 from navstack.surface import Surface
 from navstack.tracking import PoseTracker, Reference, TrackerConfig
-
-LOCALIZATIONS = ("truth", "odometry")
 
 
 @dataclass(frozen=True)
@@ -43,6 +52,9 @@ class SimulationConfig(StrictConfig):
     sensors: SensorsConfig = SensorsConfig()
     controller: ControllerConfig = ControllerConfig()
     perception: BeltPerceptionConfig = BeltPerceptionConfig()
+    laser: LaserConfig = LaserConfig()
+    features: FeatureConfig = FeatureConfig()
+    ekf: EkfConfig = EkfConfig()
     tracker: TrackerConfig = TrackerConfig()
 
 
@@ -50,7 +62,7 @@ class SimulationConfig(StrictConfig):
 class RunSpec:
     """What every experiment run chooses: architecture, pose source, sensing, seed, belt.
 
-    ``localization = None`` means ground truth for the compensated robot and odometry for the
+    ``localization = None`` means the EKF for the compensated robot and odometry for the
     nominal architecture (which has nothing else). The nominal architecture does not use the
     floor model, so it always runs with ``ideal`` sensing (nothing to render).
     """
@@ -64,12 +76,13 @@ class RunSpec:
     packet_loss: float = 0.0
     outage_s: float = 0.0
     outage_start_s: float = 10.0
+    rectification: bool = True
 
     @property
     def resolved_localization(self) -> str:
         if self.localization is not None:
             return self.localization
-        return "truth" if self.compensation else "odometry"
+        return "ekf" if self.compensation else "odometry"
 
     @property
     def resolved_sensing(self) -> str:
@@ -81,7 +94,8 @@ class RunSpec:
         link = replace(config.sensors.belt_encoder, packet_loss=self.packet_loss,
                        outage_s=self.outage_s, outage_start_s=self.outage_start_s)
         return replace(config, controller=replace(config.controller, compensation=comp),
-                       sensors=replace(config.sensors, belt_encoder=link))
+                       sensors=replace(config.sensors, belt_encoder=link),
+                       ekf=replace(config.ekf, rectification=self.rectification))
 
 
 @dataclass
@@ -123,22 +137,37 @@ def points_in_world(poses: np.ndarray, points_r: np.ndarray) -> np.ndarray:
     return np.stack((c * x - s * y + poses[:, :1], s * x + c * y + poses[:, 1:2]), axis=-1)
 
 
+def make_localizer(name: str, config: SimulationConfig, environment: Environment,
+                   initial_pose_w: Pose2D, rng: np.random.Generator) -> Localizer:
+    if name == "truth":
+        return TruthLocalizer()
+    if name == "odometry":
+        return OdometryLocalizer(config.geometry, initial_pose_w)
+    if name == "ekf":
+        return EkfLocalizer(config.geometry, environment, config.laser, config.features,
+                            config.ekf, initial_pose_w, 0.0, rng)
+    raise ValueError(f"localization: expected one of {LOCALIZATIONS}, got {name!r}")
+
+
 def simulate(reference: Reference, surface: Surface, initial_pose_w: Pose2D,
              duration_s: float, config: SimulationConfig, spec: RunSpec,
-             initial_steer_rad: FloatArray | None = None) -> dict[str, np.ndarray]:
-    """Run the closed loop for ``duration_s`` and return the log as arrays."""
-    localization = spec.resolved_localization
-    if localization not in LOCALIZATIONS:
-        raise ValueError(f"localization: expected one of {LOCALIZATIONS}, got {localization!r}")
+             initial_steer_rad: FloatArray | None = None,
+             environment: Environment | None = None) -> dict[str, np.ndarray]:
+    """Run the closed loop for ``duration_s`` and return the log as arrays.
+
+    ``environment`` is what the laser scanners see (default: a plain hall around the belt).
+    """
     config = spec.configure(config)
-    world_rng, sensor_rng = np.random.default_rng(spec.seed).spawn(2)
+    world_rng, sensor_rng, laser_rng = np.random.default_rng(spec.seed).spawn(3)
     world = MovingFloorWorld(config.world, config.geometry, surface, initial_pose_w, world_rng,
                              initial_steer_rad)
     floor = make_floor_model(spec.resolved_sensing, surface, config.sensors, config.perception,
                              spec.map_error_m, sensor_rng)
+    localizer = make_localizer(spec.resolved_localization, config,
+                               environment or plain_hall(surface.belts[0]), initial_pose_w,
+                               laser_rng)
     controller = SwerveController(config.geometry, config.controller, surface)
     tracker = PoseTracker(reference, config.tracker)
-    odometry = WheelOdometry(config.geometry, initial_pose_w)
     controller.reset(world.measure_wheels())
     control_period_s = 1.0 / config.control_rate_hz
     steps = round(duration_s / config.world.dt_s)
@@ -150,14 +179,14 @@ def simulate(reference: Reference, surface: Surface, initial_pose_w: Pose2D,
         t = world.t_s
         if t + 1e-9 >= next_control_s:
             wheels = world.measure_wheels()
-            odom_pose = odometry.update(t, wheels)
-            estimate = world.pose_w if localization == "truth" else odom_pose
-            # velocity for optic flow: ground truth until the EKF estimates it (issue 4)
+            # the floor model sees the last pose estimate; velocity for optic flow is truth
             controller.surface = floor.update(t, world, estimate, world.twist_w)
+            estimate = localizer.update(t, world, wheels, controller.surface,
+                                        floor.belt_speed(t))
             twist_r = tracker.twist_command(t, estimate)
             commands = controller.command(t, estimate, twist_r, wheels, control_period_s)
             next_control_s += control_period_s
         assert commands is not None
         world.step(commands.steer_rate_rad_s, commands.drive_rate_rad_s)
         log.record(world, estimate, commands.drive_rate_rad_s)
-    return {**log.arrays(config.geometry, surface), **floor.arrays()}
+    return {**log.arrays(config.geometry, surface), **floor.arrays(), **localizer.arrays()}

@@ -29,6 +29,10 @@ class FloorModel(Protocol):
     def update(self, t_s: float, world: MovingFloorWorld, pose_w: Pose2D,
                twist_w: Twist2D) -> Surface: ...
 
+    def belt_speed(self, t_s: float) -> tuple[float, float]:
+        """(speed m/s, 1-sigma m/s) of the belt as the robot knows it."""
+        ...
+
     def arrays(self) -> dict[str, np.ndarray]: ...
 
 
@@ -41,6 +45,9 @@ class IdealFloor:
     def update(self, t_s: float, world: MovingFloorWorld, pose_w: Pose2D,
                twist_w: Twist2D) -> Surface:
         return self.truth
+
+    def belt_speed(self, t_s: float) -> tuple[float, float]:
+        return self.truth.belts[0].speed.speed_at(t_s), 0.0
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {}
@@ -74,6 +81,10 @@ class SensedFloor:
                                self.perception.on_floor_image(image, pose_w, twist_w))
         self._record_tick(t_s)
         return self.perception.surface(t_s)
+
+    def belt_speed(self, t_s: float) -> tuple[float, float]:
+        estimate = self.perception.speed(t_s)
+        return estimate.speed_m_s, estimate.sigma_m_s
 
     def _record_tick(self, t_s: float) -> None:
         speed = self.perception.speed(t_s)

@@ -25,6 +25,11 @@ import navstack
 from hrc.experiments.closed_loop import SimulationConfig
 from hrc.experiments.crossing import CrossingSpec, crossing_path, run_crossing
 from hrc.experiments.hold import HoldSpec, pose_with_overlap, run_hold
+from hrc.experiments.localization import (
+    LocalizationSpec,
+    localization_layout,
+    run_localization,
+)
 from hrc.experiments.sensing import SensingSpec, run_sensing, sensing_setup
 from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz
 
@@ -38,7 +43,7 @@ PAPER_HOLD_MEAN_DEVIATION_M = 0.02
 @dataclass(frozen=True)
 class PlannedRun:
     name: str
-    spec: CrossingSpec | HoldSpec | SensingSpec
+    spec: CrossingSpec | HoldSpec | SensingSpec | LocalizationSpec
 
 
 def planned_runs() -> list[PlannedRun]:
@@ -49,6 +54,9 @@ def planned_runs() -> list[PlannedRun]:
                 tag = "alg1" if comp else "nominal"
                 runs.append(PlannedRun(f"crossing_a{approach:g}_h{heading:g}_{tag}", CrossingSpec(
                     heading_deg=heading, approach_deg=approach, compensation=comp)))
+            runs.append(PlannedRun(f"crossing_a{approach:g}_h{heading:g}_exact", CrossingSpec(
+                heading_deg=heading, approach_deg=approach, sensing="ideal",
+                localization="truth")))
     runs += [
         PlannedRun("crossing_belt0.2_alg1", CrossingSpec(belt_speed_m_s=0.2)),
         PlannedRun("crossing_belt0.2_nominal", CrossingSpec(belt_speed_m_s=0.2,
@@ -69,6 +77,8 @@ def planned_runs() -> list[PlannedRun]:
         PlannedRun("sensing", SensingSpec()),
         PlannedRun("sensing_map_error", SensingSpec(map_error_m=0.05)),
         PlannedRun("sensing_lossy_link", SensingSpec(packet_loss=0.2, outage_s=2.0)),
+        PlannedRun("localization", LocalizationSpec()),
+        PlannedRun("localization_no_rectification", LocalizationSpec(rectification=False)),
     ]
     return runs
 
@@ -111,6 +121,8 @@ def _execute(run: PlannedRun, config: SimulationConfig) -> dict:
         return run_crossing(run.spec, config)
     if isinstance(run.spec, SensingSpec):
         return run_sensing(run.spec, config)
+    if isinstance(run.spec, LocalizationSpec):
+        return run_localization(run.spec, config)
     return run_hold(run.spec, config)
 
 
@@ -120,6 +132,8 @@ def _attach_geometry(run: PlannedRun, result: dict, config: SimulationConfig) ->
         result["path"] = crossing_path(run.spec)
     elif isinstance(run.spec, SensingSpec):
         result["surface"], result["path"] = sensing_setup(run.spec)
+    elif isinstance(run.spec, LocalizationSpec):
+        result["layout"] = localization_layout(run.spec)
     else:
         result["pose"] = pose_with_overlap(config.geometry, run.spec.overlap,
                                            np.radians(run.spec.heading_deg))
@@ -150,13 +164,20 @@ def run_all(out: Path, config: SimulationConfig, progress: TextIO | None) -> dic
 
 
 def run_summary(out: Path, config: SimulationConfig, progress: TextIO | None = None) -> dict:
-    from hrc.plots import plot_crossing, plot_crossing_matrix, plot_hold, plot_sensing
+    from hrc.plots import (
+        plot_crossing,
+        plot_crossing_matrix,
+        plot_hold,
+        plot_localization,
+        plot_sensing,
+    )
 
     results = run_all(out, config, progress)
     plot_crossing([results["crossing_a90_h0_alg1"], results["crossing_a90_h0_nominal"]],
                   out / "crossing.png")
     plot_hold([results["hold_o0.5_alg1"], results["hold_o0.5_nominal"]], out / "hold.png")
     plot_sensing(results["sensing_lossy_link"], out / "sensing.png")
+    plot_localization(results["localization"], out / "localization.png")
     plot_crossing_matrix({n: r["metrics"] for n, r in results.items()}, HEADINGS_DEG,
                          APPROACHES_DEG, out / "crossing_matrix.png")
     report = summarise({name: r["metrics"] for name, r in results.items()})
@@ -175,6 +196,8 @@ def summarise(metrics: dict[str, dict]) -> dict:
             matrix.append({
                 "approach_deg": approach, "heading_deg": heading,
                 "alg1_max_deviation_m": alg1["max_deviation_m"],
+                "exact_max_deviation_m":
+                    metrics[f"crossing_a{approach:g}_h{heading:g}_exact"]["max_deviation_m"],
                 "nominal_final_deviation_m": nominal["final_deviation_m"],
                 "alg1_transition_force_n": alg1["transition_peak_wheel_force_n"],
                 "nominal_transition_force_n": nominal["transition_peak_wheel_force_n"],
@@ -189,8 +212,8 @@ def summarise(metrics: dict[str, dict]) -> dict:
     checks = {
         "crossing_alg1_max_deviation_below_0.04_m": all(
             r["alg1_max_deviation_m"] < PAPER_CROSSING_MAX_DEVIATION_M for r in matrix),
-        "crossing_alg1_max_deviation_below_0.01_m": all(
-            r["alg1_max_deviation_m"] < 0.01 for r in matrix),
+        "crossing_exact_belt_and_pose_below_0.01_m": all(
+            r["exact_max_deviation_m"] < 0.01 for r in matrix),
         "crossing_nominal_final_deviation_above_0.2_m": all(
             r["nominal_final_deviation_m"] > 0.2 for r in matrix),
         "transition_force_ratio_at_most_0.2": all(r["force_ratio"] <= 0.2 for r in matrix),
@@ -211,9 +234,15 @@ def summarise(metrics: dict[str, dict]) -> dict:
             m["transitions_without_line_update"] == 0 for m in sensing.values()),
         "edge_error_after_update_below_0.01_m_with_0.05_m_map_error":
             metrics["sensing_map_error"]["line_location_error_after_update_m"] < 0.01,
+        "ekf_position_rmse_at_most_0.03_m": metrics["localization"]["position_rmse_m"] <= 0.03,
+        "ekf_heading_rmse_at_most_1_deg": metrics["localization"]["heading_rmse_rad"] <= 0.0175,
+        "ekf_car_position_rmse_at_most_0.03_m":
+            metrics["localization"]["car_position_rmse_m"] <= 0.03,
+        "ekf_nees_in_95_percent_band": metrics["localization"]["nees_consistent"],
     }
+    localization = {name: m for name, m in metrics.items() if name.startswith("localization")}
     return {"checks": checks, "crossing_matrix": matrix, "variants": variants, "holds": holds,
-            "sensing": sensing}
+            "sensing": sensing, "localization": localization}
 
 
 def render_markdown(report: dict) -> str:
@@ -240,15 +269,22 @@ def render_markdown(report: dict) -> str:
         f"| belt-line updates per static/dynamic transition | median 1.5, >= 1 in every trial "
         f"| median {report['sensing']['sensing']['line_updates_per_transition_median']:g}, "
         f"min {min(report['sensing']['sensing']['line_updates_per_transition'])} |",
+        f"| EKF position / heading / car RMSE through a belt stop | (Eqs. 2-5) "
+        f"| {1000 * report['localization']['localization']['position_rmse_m']:.1f} mm / "
+        f"{np.degrees(report['localization']['localization']['heading_rmse_rad']):.3f} deg / "
+        f"{1000 * report['localization']['localization']['car_position_rmse_m']:.1f} mm |",
         "", "## Checks", "",
     ]
     lines += [f"- [{'x' if ok else ' '}] {name}" for name, ok in report["checks"].items()]
     lines += ["", "## Crossing matrix (belt 0.1 m/s, robot 0.3 m/s)", "",
-              "| approach deg | heading deg | Alg. 1 max dev mm | nominal final dev m "
+              "Alg. 1 runs use the sensed belt and the EKF; 'exact' uses the true belt and pose.",
+              "",
+              "| approach deg | heading deg | Alg. 1 max dev mm | exact mm | nominal final dev m "
               "| transition force Alg. 1 N | nominal N | ratio |",
-              "| --- | --- | --- | --- | --- | --- | --- |"]
+              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     lines += [f"| {r['approach_deg']:g} | {r['heading_deg']:g} "
-              f"| {1000 * r['alg1_max_deviation_m']:.3f} | {r['nominal_final_deviation_m']:.3f} "
+              f"| {1000 * r['alg1_max_deviation_m']:.3f} | {1000 * r['exact_max_deviation_m']:.3f} "
+              f"| {r['nominal_final_deviation_m']:.3f} "
               f"| {r['alg1_transition_force_n']:.1f} "
               f"| {r['nominal_transition_force_n']:.1f} | {r['force_ratio']:.3f} |" for r in matrix]
     lines += ["", "## Belt variants (Algorithm 1)", "",
@@ -279,6 +315,18 @@ def render_markdown(report: dict) -> str:
             f"| {m['line_updates_per_transition_median']:g} "
             f"| {1000 * m['line_location_error_after_update_m']:.2f} "
             f"| {'-' if flow is None else f'{flow:.2f}'} |")
+    lines += ["", "## Localization (default workstation, belt stop at 20 s, restart at 32 s)", "",
+              "| run | position RMSE mm | on belt mm | max mm | heading RMSE deg | car RMSE mm "
+              "| mean NEES (95 % band) |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    for name, m in report["localization"].items():
+        low, high = m["nees_band_95"]
+        lines.append(
+            f"| {name} | {1000 * m['position_rmse_m']:.2f} "
+            f"| {1000 * (m['position_rmse_on_belt_m'] or 0):.2f} "
+            f"| {1000 * m['position_max_error_m']:.2f} | {np.degrees(m['heading_rmse_rad']):.3f} "
+            f"| {1000 * m['car_position_rmse_m']:.2f} | {m['mean_nees']:.2f} "
+            f"({low:.2f}-{high:.2f}) |")
     lines += ["", "Figures: `crossing.png` (Fig. 4), `hold.png` (Fig. 7), "
-              "`crossing_matrix.png`, `sensing.png` (lossy link, outage at 10 s).", ""]
+              "`crossing_matrix.png`, `sensing.png` (lossy link, outage at 10 s), "
+              "`localization.png`.", ""]
     return "\n".join(lines)

@@ -13,9 +13,18 @@ OUR_MAX_DEVIATION_M = 0.01
 @pytest.mark.parametrize("approach", APPROACHES)
 @pytest.mark.parametrize("heading", HEADINGS)
 def test_algorithm1_crossing_stays_on_path(heading, approach):
+    """With the robot's own belt sensing and EKF localization: the paper's bound."""
     m = crossing(heading_deg=heading, approach_deg=approach)
     assert m["crossed"]
+    assert m["localization"] == "ekf"
     assert m["max_deviation_m"] < PAPER_MAX_DEVIATION_M
+
+
+@pytest.mark.parametrize("approach", APPROACHES)
+@pytest.mark.parametrize("heading", HEADINGS)
+def test_algorithm1_with_exact_belt_and_pose_meets_our_target(heading, approach):
+    m = crossing(heading_deg=heading, approach_deg=approach, sensing="ideal",
+                 localization="truth")
     assert m["max_deviation_m"] < OUR_MAX_DEVIATION_M
 
 

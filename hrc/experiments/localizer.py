@@ -1,0 +1,129 @@
+"""Where the robot believes it is: the pose source the tracker and Algorithm 1 use.
+
+``truth``    - the simulator's ground truth;
+``odometry`` - wheel odometry alone (blind to the belt: the nominal architecture);
+``ekf``      - the feature-based EKF over [x, y, theta, p_b] (:mod:`navstack.localization`)
+               fed by odometry rectified with the sensed surface velocity (Eq. 4), the
+               belt-speed estimate, and line and corner features of the two simulated laser
+               scanners (25 Hz each) ray-cast against the environment and the cars.
+
+Each logs what the metrics need; the EKF logs its state, covariance and NEES against truth.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Protocol
+
+import numpy as np
+
+from hrc.experiments.environment import Environment
+from hrc.world.laser import LaserScannerSim
+from hrc.world.physics import MovingFloorWorld
+from navstack.features import FeatureConfig, extract_features
+from navstack.geometry import Pose2D
+from navstack.kinematics import TwistFromWheels, WheelStates
+from navstack.localization import BeltEkf, EkfConfig
+from navstack.odometry import RectifiedOdometry, WheelOdometry
+from navstack.robot import SwerveGeometry
+from navstack.sensing.laser import LaserConfig
+from navstack.surface import Surface
+
+LOCALIZATIONS = ("truth", "odometry", "ekf")
+
+
+class Localizer(Protocol):
+    def update(self, t_s: float, world: MovingFloorWorld, wheels: WheelStates,
+               surface: Surface, belt_speed: tuple[float, float]) -> Pose2D: ...
+
+    def arrays(self) -> dict[str, np.ndarray]: ...
+
+
+class TruthLocalizer:
+    def update(self, t_s: float, world: MovingFloorWorld, wheels: WheelStates,
+               surface: Surface, belt_speed: tuple[float, float]) -> Pose2D:
+        return world.pose_w
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {}
+
+
+class OdometryLocalizer:
+    def __init__(self, geometry: SwerveGeometry, initial_pose_w: Pose2D) -> None:
+        self.odometry = WheelOdometry(geometry, initial_pose_w)
+
+    def update(self, t_s: float, world: MovingFloorWorld, wheels: WheelStates,
+               surface: Surface, belt_speed: tuple[float, float]) -> Pose2D:
+        return self.odometry.update(t_s, wheels)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {}
+
+
+class EkfLocalizer:
+    """The belt EKF with simulated laser scanners against the environment."""
+
+    def __init__(self, geometry: SwerveGeometry, environment: Environment, laser: LaserConfig,
+                 features: FeatureConfig, ekf: EkfConfig, initial_pose_w: Pose2D,
+                 initial_p_b_m: float, rng: np.random.Generator) -> None:
+        self.environment = environment
+        self.static_map = environment.static_map()
+        self.ekf = BeltEkf(self.static_map, initial_pose_w, initial_p_b_m, ekf)
+        self.laser = LaserScannerSim(laser, rng)
+        self.features = features
+        self.rectified = RectifiedOdometry(geometry)
+        self.twist_from_wheels = TwistFromWheels(geometry)
+        self._scan_period_s = laser.period_s
+        self._next_scan_s = 0.0
+        self._last_t_s: float | None = None
+        self._log: defaultdict[str, list] = defaultdict(list)
+
+    def _odometry_twist(self, wheels: WheelStates, surface: Surface, t_s: float):
+        if self.ekf.config.rectification:
+            return self.rectified.twist_r(wheels, surface, self.ekf.pose_w, t_s)
+        return self.twist_from_wheels(wheels.steer_rad, wheels.drive_rate_rad_s)
+
+    def update(self, t_s: float, world: MovingFloorWorld, wheels: WheelStates,
+               surface: Surface, belt_speed: tuple[float, float]) -> Pose2D:
+        dt = 0.0 if self._last_t_s is None else t_s - self._last_t_s
+        self._last_t_s = t_s
+        self.ekf.predict(dt, self._odometry_twist(wheels, surface, t_s), *belt_speed)
+        true_p_b = self.static_map.belt.speed.distance_at(t_s)
+        if t_s + 1e-9 >= self._next_scan_s:
+            self._next_scan_s += self._scan_period_s
+            self._fuse_scans(t_s, world.pose_w, true_p_b)
+        self._record(t_s, world.pose_w, true_p_b)
+        return self.ekf.pose_w
+
+    def _fuse_scans(self, t_s: float, true_pose_w: Pose2D, true_p_b_m: float) -> None:
+        obstacles = self.environment.obstacle_segments_w(true_p_b_m)
+        used = 0
+        for scan in self.laser.scan_all(true_pose_w, t_s, obstacles):
+            found = extract_features(scan, self.laser.mounts[scan.scanner], self.features)
+            matched_lines = set()
+            for k, line in enumerate(found.lines):
+                if self.ekf.update_line(line.alpha_rad, line.rho_m, line.cov,
+                                        line.endpoints_r) is not None:
+                    matched_lines.add(k)
+                    used += 1
+            # a corner adds information only where neither of its lines was used
+            for corner in found.corners:
+                if not matched_lines & set(corner.lines) and \
+                        self.ekf.update_corner(corner.point_r, corner.cov) is not None:
+                    used += 1
+        self._log["scan_t_s"].append(t_s)
+        self._log["scan_features_used"].append(used)
+
+    def _record(self, t_s: float, true_pose_w: Pose2D, true_p_b_m: float) -> None:
+        log = self._log
+        log["ekf_t_s"].append(t_s)
+        log["ekf_state"].append(self.ekf.x.copy())
+        log["ekf_sigma"].append(np.sqrt(np.diag(self.ekf.P)))
+        log["ekf_nees"].append(self.ekf.nees(true_pose_w, true_p_b_m))
+        log["true_p_b_m"].append(true_p_b_m)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {name: np.asarray(values) for name, values in self._log.items()}
+
+
+
