@@ -3,7 +3,9 @@
 Prints a table and one JSON object: median wall time of one simulated S300 sweep (541 beams)
 in a workstation of 100 segments (walls, cars, robots, racks as rectangles) and 3 circles
 (people), of the noise-free ray casting alone, of both scanners' sweeps, and of the line and
-corner extraction from one sweep; plus the number of features found.
+corner extraction from one sweep, and of the EKF: one prediction, one line update and one
+corner update on the default workstation layout (static features and cars); plus the number
+of features found.
 
     .venv/bin/python benchmarks/laser.py [--repeats N]
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from timing import median_s, parse_repeats, report
 
+from hrc.layout import default_layout_path, load_layout
 from hrc.world.laser import (
     LaserScannerSim,
     polygon_segments,
@@ -20,7 +23,8 @@ from hrc.world.laser import (
     robot_footprint_segments,
 )
 from navstack.features import FeatureConfig, extract_features
-from navstack.geometry import Pose2D
+from navstack.geometry import Pose2D, Twist2D
+from navstack.localization import BeltEkf, EkfConfig
 from navstack.sensing.laser import LaserConfig
 
 
@@ -59,8 +63,28 @@ def main() -> None:
             lambda: extract_features(scan, sim.mounts[0], FeatureConfig()), repeats),
         "lines": len(features.lines),
         "corners": len(features.corners),
+        **ekf_timings(repeats),
     }
     report(result)
+
+
+def ekf_timings(repeats: int) -> dict[str, float]:
+    """One EKF prediction and one update of each kind, seen from Start of the workstation."""
+    layout = load_layout(default_layout_path())
+    ekf = BeltEkf(layout.static_map(), layout.start_w, 0.0, EkfConfig())
+    sim = LaserScannerSim(LaserConfig(range_noise_m=0.01), np.random.default_rng(2))
+    found = extract_features(sim.scan(0, layout.start_w, 0.0, layout.obstacle_segments_w(0.0)),
+                             sim.mounts[0], FeatureConfig())
+    line, corner = found.lines[0], found.corners[0]
+    return {
+        "ekf_predict_ms": 1000 * median_s(
+            lambda: ekf.predict(0.01, Twist2D(0.1, 0.0, 0.0), 0.0789, 0.001), repeats),
+        "ekf_line_update_ms": 1000 * median_s(
+            lambda: ekf.update_line(line.alpha_rad, line.rho_m, line.cov, line.endpoints_r),
+            repeats),
+        "ekf_corner_update_ms": 1000 * median_s(
+            lambda: ekf.update_corner(corner.point_r, corner.cov), repeats),
+    }
 
 
 if __name__ == "__main__":

@@ -94,9 +94,13 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                    help="what Algorithm 1 knows of the belt: 'sensed' (default: encoder link "
                         "and floor cameras) or 'ideal' (the simulator's truth)")
     _add_sensing(p)
+    _add_output(p)
+
+
+def _add_output(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
-                   help="robot and world configuration (default: data/robots/rob_at_work_3.toml"
-                        " values, built in)")
+                   help="robot, sensor and world configuration (default: the values of "
+                        "data/robots/rob_at_work_3.toml, built in; see `hrc config show`)")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
     p.add_argument("--plot", type=Path, default=None, metavar="FILE.png", help="save a figure")
 
@@ -157,12 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "updates per static/dynamic transition and the edge error after them.")
     _add_belt_speed(sensing, 0.0789)
     _add_sensing(sensing)
-    sensing.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
-                         help="robot and world configuration")
-    sensing.add_argument("--json", action="store_true",
-                         help="print exactly one JSON object on stdout")
-    sensing.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
-                         help="save a figure")
+    _add_output(sensing)
     sensing.set_defaults(run=_run_sensing)
 
     localization = experiments.add_parser(
@@ -177,12 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
     localization.add_argument("--layout", type=Path, default=None, metavar="FILE.toml",
                               help="workstation layout (default data/layouts/workstation.toml)")
     _add_sensing(localization)
-    localization.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
-                              help="robot and world configuration")
-    localization.add_argument("--json", action="store_true",
-                              help="print exactly one JSON object on stdout")
-    localization.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
-                              help="save a figure")
+    _add_output(localization)
     localization.set_defaults(run=_run_localization)
 
     summary = experiments.add_parser(

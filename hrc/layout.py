@@ -27,7 +27,6 @@ import dataclasses
 import difflib
 import itertools
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
@@ -37,7 +36,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from navstack.config import StrictConfig, from_table, param
+from navstack.config import StrictConfig, from_table, param, read_toml
 from navstack.errors import ConfigError
 from navstack.geometry import FloatArray, Pose2D, wrap_angle
 from navstack.map import CarLine, FeatureSet, Segment, StaticMap
@@ -419,21 +418,6 @@ def _array(data: Mapping[str, Any], key: str, source: str) -> list[tuple[str, An
     return [(f"{key}[{i}]", item) for i, item in enumerate(value)]
 
 
-def _read(path: Path) -> dict[str, Any]:
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: file not found") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: expected a TOML file, got a directory") from None
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read ({err.strerror})") from None
-    except UnicodeDecodeError as err:
-        raise ConfigError(f"{path}: expected UTF-8 text, byte {err.start} is not") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML ({err})") from None
-
-
 def _rad(yaw_deg: float) -> float:
     return float(wrap_angle(math.radians(yaw_deg)))
 
@@ -453,7 +437,7 @@ def load_layout(path: str | Path, geometry: SwerveGeometry = ROB_AT_WORK_3) -> L
     """
     path = Path(path)
     source = str(path)
-    data = _read(path)
+    data = read_toml(path)
     if isinstance(data.get("belt"), list) or "belts" in data:
         n = len(data["belt"]) if isinstance(data.get("belt"), list) else "several"
         raise ConfigError(f"{source}: belt: a layout has exactly one belt; expected one [belt] "

@@ -162,11 +162,11 @@ def from_table(cls: type[T], table: Mapping[str, Any], source: str = "<config>",
         raise ConfigError(f"{source}: {prefix}{err}") from None
 
 
-def load_toml(cls: type[T], path: str | Path, section: str | None = None) -> T:
-    """Load ``cls`` from a TOML file (optionally from one ``[section]`` of it)."""
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The tables of a TOML file; any reason it cannot be read is a ConfigError naming it."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"{path}: file not found") from None
     except IsADirectoryError:
@@ -177,6 +177,11 @@ def load_toml(cls: type[T], path: str | Path, section: str | None = None) -> T:
         raise ConfigError(f"{path}: expected UTF-8 text, byte {err.start} is not") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML ({err})") from None
+
+
+def load_toml(cls: type[T], path: str | Path, section: str | None = None) -> T:
+    """Load ``cls`` from a TOML file (optionally from one ``[section]`` of it)."""
+    data = read_toml(path)
     if section is not None:
         if section not in data:
             raise ConfigError(f"{path}: missing table [{section}]")

@@ -179,8 +179,8 @@ def simulate(reference: Reference, surface: Surface, initial_pose_w: Pose2D,
         t = world.t_s
         if t + 1e-9 >= next_control_s:
             wheels = world.measure_wheels()
-            # the floor model sees the last pose estimate; velocity for optic flow is truth
-            controller.surface = floor.update(t, world, estimate, world.twist_w)
+            # the floor model sees the last pose and velocity estimates
+            controller.surface = floor.update(t, world, estimate, localizer.velocity_w(world))
             estimate = localizer.update(t, world, wheels, controller.surface,
                                         floor.belt_speed(t))
             twist_r = tracker.twist_command(t, estimate)

@@ -21,7 +21,7 @@ from hrc.experiments.environment import Environment
 from hrc.world.laser import LaserScannerSim
 from hrc.world.physics import MovingFloorWorld
 from navstack.features import FeatureConfig, extract_features
-from navstack.geometry import Pose2D
+from navstack.geometry import Pose2D, Twist2D
 from navstack.kinematics import TwistFromWheels, WheelStates
 from navstack.localization import BeltEkf, EkfConfig
 from navstack.odometry import RectifiedOdometry, WheelOdometry
@@ -36,6 +36,10 @@ class Localizer(Protocol):
     def update(self, t_s: float, world: MovingFloorWorld, wheels: WheelStates,
                surface: Surface, belt_speed: tuple[float, float]) -> Pose2D: ...
 
+    def velocity_w(self, world: MovingFloorWorld) -> Twist2D:
+        """The robot's velocity in W as this pose source knows it (for optic flow)."""
+        ...
+
     def arrays(self) -> dict[str, np.ndarray]: ...
 
 
@@ -44,6 +48,9 @@ class TruthLocalizer:
                surface: Surface, belt_speed: tuple[float, float]) -> Pose2D:
         return world.pose_w
 
+    def velocity_w(self, world: MovingFloorWorld) -> Twist2D:
+        return world.twist_w
+
     def arrays(self) -> dict[str, np.ndarray]:
         return {}
 
@@ -51,10 +58,16 @@ class TruthLocalizer:
 class OdometryLocalizer:
     def __init__(self, geometry: SwerveGeometry, initial_pose_w: Pose2D) -> None:
         self.odometry = WheelOdometry(geometry, initial_pose_w)
+        self.twist_from_wheels = TwistFromWheels(geometry)
+        self._twist_r = Twist2D()
 
     def update(self, t_s: float, world: MovingFloorWorld, wheels: WheelStates,
                surface: Surface, belt_speed: tuple[float, float]) -> Pose2D:
+        self._twist_r = self.twist_from_wheels(wheels.steer_rad, wheels.drive_rate_rad_s)
         return self.odometry.update(t_s, wheels)
+
+    def velocity_w(self, world: MovingFloorWorld) -> Twist2D:
+        return self._twist_r.rotated(self.odometry.pose_w.theta)
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {}
@@ -76,6 +89,7 @@ class EkfLocalizer:
         self._scan_period_s = laser.period_s
         self._next_scan_s = 0.0
         self._last_t_s: float | None = None
+        self._twist_r = Twist2D()
         self._log: defaultdict[str, list] = defaultdict(list)
 
     def _odometry_twist(self, wheels: WheelStates, surface: Surface, t_s: float):
@@ -87,13 +101,17 @@ class EkfLocalizer:
                surface: Surface, belt_speed: tuple[float, float]) -> Pose2D:
         dt = 0.0 if self._last_t_s is None else t_s - self._last_t_s
         self._last_t_s = t_s
-        self.ekf.predict(dt, self._odometry_twist(wheels, surface, t_s), *belt_speed)
+        self._twist_r = self._odometry_twist(wheels, surface, t_s)
+        self.ekf.predict(dt, self._twist_r, *belt_speed)
         true_p_b = self.static_map.belt.speed.distance_at(t_s)
         if t_s + 1e-9 >= self._next_scan_s:
             self._next_scan_s += self._scan_period_s
             self._fuse_scans(t_s, world.pose_w, true_p_b)
         self._record(t_s, world.pose_w, true_p_b)
         return self.ekf.pose_w
+
+    def velocity_w(self, world: MovingFloorWorld) -> Twist2D:
+        return self._twist_r.rotated(self.ekf.pose_w.theta)
 
     def _fuse_scans(self, t_s: float, true_pose_w: Pose2D, true_p_b_m: float) -> None:
         obstacles = self.environment.obstacle_segments_w(true_p_b_m)

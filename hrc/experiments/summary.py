@@ -192,16 +192,19 @@ def summarise(metrics: dict[str, dict]) -> dict:
     for approach in APPROACHES_DEG:
         for heading in HEADINGS_DEG:
             alg1 = metrics[f"crossing_a{approach:g}_h{heading:g}_alg1"]
+            exact = metrics[f"crossing_a{approach:g}_h{heading:g}_exact"]
             nominal = metrics[f"crossing_a{approach:g}_h{heading:g}_nominal"]
             matrix.append({
                 "approach_deg": approach, "heading_deg": heading,
                 "alg1_max_deviation_m": alg1["max_deviation_m"],
-                "exact_max_deviation_m":
-                    metrics[f"crossing_a{approach:g}_h{heading:g}_exact"]["max_deviation_m"],
+                "exact_max_deviation_m": exact["max_deviation_m"],
                 "nominal_final_deviation_m": nominal["final_deviation_m"],
                 "alg1_transition_force_n": alg1["transition_peak_wheel_force_n"],
+                "exact_transition_force_n": exact["transition_peak_wheel_force_n"],
                 "nominal_transition_force_n": nominal["transition_peak_wheel_force_n"],
-                "force_ratio": alg1["transition_peak_wheel_force_n"]
+                "force_ratio": exact["transition_peak_wheel_force_n"]
+                / nominal["transition_peak_wheel_force_n"],
+                "force_ratio_sensed_ekf": alg1["transition_peak_wheel_force_n"]
                 / nominal["transition_peak_wheel_force_n"]})
     variants = {name: metrics[name] for name in (
         "crossing_belt0.2_alg1", "crossing_reversed_alg1", "crossing_stop_restart_alg1",
@@ -216,7 +219,7 @@ def summarise(metrics: dict[str, dict]) -> dict:
             r["exact_max_deviation_m"] < 0.01 for r in matrix),
         "crossing_nominal_final_deviation_above_0.2_m": all(
             r["nominal_final_deviation_m"] > 0.2 for r in matrix),
-        "transition_force_ratio_at_most_0.2": all(r["force_ratio"] <= 0.2 for r in matrix),
+        "transition_force_ratio_exact_at_most_0.2": all(r["force_ratio"] <= 0.2 for r in matrix),
         "hold_mean_deviation_below_0.02_m": hold["mean_deviation_m"] < PAPER_HOLD_MEAN_DEVIATION_M,
         "hold_mean_deviation_below_0.005_m": hold["mean_deviation_m"] < 0.005,
         "belt_variants_below_0.04_m": all(
@@ -259,7 +262,8 @@ def render_markdown(report: dict) -> str:
         f"| nominal controller crossing, smallest final deviation over 12 cases "
         f"| continuously deviates | {least_drift:.2f} m |",
         f"| transition wheel force, Algorithm 1 / nominal, worst case | (torque warning) "
-        f"| {worst_ratio:.2f} |",
+        f"| {worst_ratio:.2f} exact belt and pose, "
+        f"{max(r['force_ratio_sensed_ekf'] for r in matrix):.2f} sensed with EKF |",
         f"| hold, overlap 0.5, 78.9 mm/s, 60 s, mean deviation | < 2 cm (Figs. 6b, 7) "
         f"| {100 * hold['mean_deviation_m']:.4f} cm |",
         f"| hold, nominal: mean deviation, mean wheel force | - "
@@ -280,13 +284,14 @@ def render_markdown(report: dict) -> str:
               "Alg. 1 runs use the sensed belt and the EKF; 'exact' uses the true belt and pose.",
               "",
               "| approach deg | heading deg | Alg. 1 max dev mm | exact mm | nominal final dev m "
-              "| transition force Alg. 1 N | nominal N | ratio |",
-              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+              "| force Alg. 1 N | exact N | nominal N | ratio exact | ratio Alg. 1 |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     lines += [f"| {r['approach_deg']:g} | {r['heading_deg']:g} "
               f"| {1000 * r['alg1_max_deviation_m']:.3f} | {1000 * r['exact_max_deviation_m']:.3f} "
               f"| {r['nominal_final_deviation_m']:.3f} "
-              f"| {r['alg1_transition_force_n']:.1f} "
-              f"| {r['nominal_transition_force_n']:.1f} | {r['force_ratio']:.3f} |" for r in matrix]
+              f"| {r['alg1_transition_force_n']:.1f} | {r['exact_transition_force_n']:.1f} "
+              f"| {r['nominal_transition_force_n']:.1f} | {r['force_ratio']:.3f} "
+              f"| {r['force_ratio_sensed_ekf']:.3f} |" for r in matrix]
     lines += ["", "## Belt variants (Algorithm 1)", "",
               "| run | max dev mm | transition force N |", "| --- | --- | --- |"]
     lines += [f"| {name} | {1000 * m['max_deviation_m']:.3f} | "

@@ -109,3 +109,14 @@ def test_bad_sensing_input_is_one_line_and_exit_code_2(args, fragment):
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0] and "Traceback" not in result.stderr
+
+
+def test_bad_layout_is_one_line_naming_file_and_key(tmp_path):
+    from hrc.layout import default_layout_path
+
+    bad = tmp_path / "layout.toml"
+    bad.write_text(default_layout_path().read_text().replace("width_m", "width_cm", 1))
+    result = _hrc("experiment", "localization", "--layout", str(bad))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(bad) in lines[0] and "width_cm" in lines[0]

@@ -32,7 +32,9 @@ def test_algorithm1_with_exact_belt_and_pose_meets_our_target(heading, approach)
 @pytest.mark.parametrize("heading", HEADINGS)
 def test_nominal_crossing_deviates_and_loads_the_wheels(heading, approach):
     nominal = crossing(heading_deg=heading, approach_deg=approach, compensation=False)
-    compensated = crossing(heading_deg=heading, approach_deg=approach)
+    # the moving-floor issue's setting: the belt and the pose known exactly
+    compensated = crossing(heading_deg=heading, approach_deg=approach, sensing="ideal",
+                           localization="truth")
     assert nominal["final_deviation_m"] > 0.2
     assert (compensated["transition_peak_wheel_force_n"]
             <= nominal["transition_peak_wheel_force_n"] / 5)
