@@ -111,3 +111,18 @@ def test_features_that_match_nothing_are_not_used():
 def test_canonical_line_has_non_negative_rho():
     assert canonical_line(0.5, -2.0) == pytest.approx((0.5 - math.pi, 2.0))
     assert canonical_line(0.5, 2.0) == pytest.approx((0.5, 2.0))
+
+
+def test_known_features_associate_with_their_own_map_feature():
+    static_map = StaticMap(ROOM, BELT, CARS)
+    truth = Pose2D(-3.0, -2.0, 0.1)
+    ekf = BeltEkf(static_map, truth, 0.0, EkfConfig())
+    rng = np.random.default_rng(5)
+    wall = ekf.update_line(*_line_measurement(ROOM.segments[0], truth, rng, np.array([1e-3, 1e-3])))
+    assert wall is not None and wall.kind == "line" and not wall.moving
+    car_corner = np.array(CARS.car_features_w(0, 0.0).corners[1])
+    car = ekf.update_corner(*_corner_measurement(car_corner, truth, rng, 0.005))
+    assert car is not None and car.kind == "corner" and car.moving
+    room_corner = ekf.update_corner(*_corner_measurement(np.array(ROOM.corners[1]), truth, rng,
+                                                         0.005))
+    assert room_corner is not None and not room_corner.moving
