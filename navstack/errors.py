@@ -10,3 +10,23 @@ class ConfigError(NavstackError, ValueError):
 
     The message names the source (file), the key and what was expected, in one line.
     """
+
+
+class PlanningError(NavstackError):
+    """A planner could not produce a plan; the subclass says why."""
+
+
+class StartOccupied(PlanningError):
+    """The start cell is lethal (inside an obstacle or its inflation)."""
+
+
+class GoalOccupied(PlanningError):
+    """The goal cell is lethal."""
+
+
+class OutsideMap(PlanningError):
+    """The start or the goal lies outside the costmap."""
+
+
+class NoValidPathCouldBeFound(PlanningError):
+    """Start and goal are free but not connected through free cells."""

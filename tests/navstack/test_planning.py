@@ -1,0 +1,108 @@
+"""Costmap inflation and A* against a brute-force Dijkstra written here, independently."""
+
+import math
+
+import numpy as np
+import pytest
+
+from navstack.errors import GoalOccupied, NoValidPathCouldBeFound, OutsideMap, StartOccupied
+from navstack.planning.astar import AStarConfig, AStarPlanner, plan_cells
+from navstack.planning.costmap import LETHAL, Costmap, CostmapConfig
+
+
+def _grid(rng, rows=12, cols=12, obstacle_fraction=0.25):
+    costmap = Costmap((0.0, 0.0), (rows, cols), CostmapConfig(resolution_m=0.1))
+    costmap.cost = np.where(rng.random((rows, cols)) < obstacle_fraction, LETHAL,
+                            rng.random((rows, cols)) * 0.9)
+    return costmap
+
+
+def _dijkstra_cost(costmap, start, goal, weight):
+    """Plain Dijkstra over every cell, with the move rules restated from the docstring."""
+    rows, cols = costmap.shape
+    s = costmap.config.resolution_m
+    best = np.full((rows, cols), math.inf)
+    best[start] = 0.0
+    done = np.zeros((rows, cols), dtype=bool)
+    blocked = costmap.cost >= LETHAL
+    for _ in range(rows * cols):
+        masked = np.where(done, math.inf, best)
+        u = np.unravel_index(np.argmin(masked), masked.shape)
+        if not np.isfinite(masked[u]):
+            break
+        done[u] = True
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                v = (u[0] + di, u[1] + dj)
+                if (di, dj) == (0, 0) or not (0 <= v[0] < rows and 0 <= v[1] < cols):
+                    continue
+                if blocked[v] or (di and dj and (blocked[u[0] + di, u[1]]
+                                                 or blocked[u[0], u[1] + dj])):
+                    continue
+                step = s * math.hypot(di, dj) * (1 + weight * costmap.cost[v])
+                best[v] = min(best[v], best[u] + step)
+    return best[goal]
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_astar_cost_equals_brute_force_dijkstra(seed):
+    rng = np.random.default_rng(seed)
+    costmap = _grid(rng)
+    free = np.argwhere(costmap.cost < LETHAL)
+    start, goal = (tuple(int(x) for x in free[k]) for k in rng.choice(len(free), 2, False))
+    expected = _dijkstra_cost(costmap, start, goal, 5.0)
+    if math.isinf(expected):
+        with pytest.raises(NoValidPathCouldBeFound):
+            plan_cells(costmap, start, goal, AStarConfig(cost_weight=5.0))
+        return
+    plan = plan_cells(costmap, start, goal, AStarConfig(cost_weight=5.0))
+    assert plan.cost_m == pytest.approx(expected, rel=1e-12)
+    assert plan.cells[0] == start and plan.cells[-1] == goal
+    steps = np.diff(np.array(plan.cells), axis=0)
+    assert np.abs(steps).max() <= 1 and (np.abs(steps).sum(axis=1) > 0).all()
+
+
+def test_no_corner_cutting_between_diagonal_obstacles():
+    costmap = Costmap((0.0, 0.0), (3, 3), CostmapConfig(resolution_m=1.0))
+    costmap.cost[0, 1] = costmap.cost[1, 0] = LETHAL
+    with pytest.raises(NoValidPathCouldBeFound):
+        plan_cells(costmap, (0, 0), (1, 1), AStarConfig())
+
+
+def test_typed_errors_for_occupied_and_outside_cells():
+    costmap = Costmap((0.0, 0.0), (5, 5), CostmapConfig(resolution_m=1.0))
+    costmap.cost[2, 2] = LETHAL
+    with pytest.raises(StartOccupied):
+        plan_cells(costmap, (2, 2), (0, 0), AStarConfig())
+    with pytest.raises(GoalOccupied):
+        plan_cells(costmap, (0, 0), (2, 2), AStarConfig())
+    with pytest.raises(OutsideMap):
+        plan_cells(costmap, (0, 0), (9, 0), AStarConfig())
+
+
+def test_inflation_follows_the_exponential_law():
+    config = CostmapConfig(resolution_m=0.01, inscribed_radius_m=0.3, inflation_radius_m=1.0,
+                           cost_scaling_1_m=3.0, max_free_cost=0.8)
+    costmap = Costmap.covering((0.0, 0.0), (2.0, 1.5), config)
+    costmap.mark_segments(np.array([[[0.0, 0.0], [2.0, 0.0]]]))   # the wall fills row 0
+    costmap.inflate()
+    column = costmap.cost[:, 100]           # distance of row k from the wall: k cells
+    assert column[30] == LETHAL and column[31] < LETHAL
+    assert column[40] == pytest.approx(0.8 * math.exp(-3.0 * 0.10), rel=1e-9)
+    assert column[90] == pytest.approx(0.8 * math.exp(-3.0 * 0.60), rel=1e-9)
+    assert column[101] == 0.0
+    assert np.all(np.diff(column[31:101]) < 0)
+
+
+def test_planned_path_keeps_the_inscribed_radius_from_walls():
+    config = CostmapConfig(resolution_m=0.05)
+    costmap = Costmap.covering((-3.0, -3.0), (3.0, 3.0), config)
+    wall = np.array([[[-3.0, 0.0], [1.5, 0.0]]])          # a wall with a gap at x > 1.5
+    costmap.mark_segments(wall)
+    costmap.inflate()
+    path = AStarPlanner(AStarConfig()).plan(costmap, (-2.0, -2.0), (-2.0, 2.0))
+    a, b = wall[0]
+    t = np.clip((path - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    clearance = np.linalg.norm(path - (a + t[:, None] * (b - a)), axis=1)
+    assert clearance.min() >= config.inscribed_radius_m - config.resolution_m
+    assert path[:, 0].max() > 1.5 + config.inscribed_radius_m - config.resolution_m
