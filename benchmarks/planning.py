@@ -1,7 +1,8 @@
 """Global planning time on the default workstation layout, measured on demand (not a test).
 
 Builds the costmap (walls, columns, fixtures and the cars at p_b = 0, inflated for the robot)
-and plans with A* from Start to Goal-A. Prints a table and one JSON object.
+and plans from Start to Goal-A with A* and with OMPL's RRT-Connect (plus simplification).
+Prints a table and one JSON object.
 
     .venv/bin/python benchmarks/planning.py [--repeats N]
 """
@@ -13,6 +14,7 @@ from timing import median_s, parse_repeats, report
 from hrc.layout import default_layout_path, load_layout
 from navstack.planning.astar import AStarConfig, AStarPlanner, plan_cells
 from navstack.planning.costmap import Costmap, CostmapConfig
+from navstack.planning.ompl_planner import OmplConfig, OmplPlanner
 
 
 def main() -> None:
@@ -29,6 +31,7 @@ def main() -> None:
     costmap = build()
     start, goal = layout.start_w.position, layout.goal_a_w(0.0).position
     planner = AStarPlanner(AStarConfig())
+    ompl = OmplPlanner(OmplConfig())
     plan = plan_cells(costmap, costmap.cell_of(start), costmap.cell_of(goal), AStarConfig())
     report({
         "cells": costmap.shape[0] * costmap.shape[1],
@@ -36,6 +39,8 @@ def main() -> None:
         "astar_plan_ms": 1000 * median_s(lambda: planner.plan(costmap, start, goal), repeats),
         "astar_expansions": plan.expansions,
         "path_cost_m": plan.cost_m,
+        "ompl_rrtconnect_plan_ms": 1000 * median_s(lambda: ompl.plan(costmap, start, goal),
+                                                   repeats),
     })
 
 

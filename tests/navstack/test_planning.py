@@ -1,5 +1,6 @@
 """Costmap inflation and A* against a brute-force Dijkstra written here, independently."""
 
+import itertools
 import math
 
 import numpy as np
@@ -106,3 +107,40 @@ def test_planned_path_keeps_the_inscribed_radius_from_walls():
     clearance = np.linalg.norm(path - (a + t[:, None] * (b - a)), axis=1)
     assert clearance.min() >= config.inscribed_radius_m - config.resolution_m
     assert path[:, 0].max() > 1.5 + config.inscribed_radius_m - config.resolution_m
+
+
+def _wall_with_gap():
+    costmap = Costmap.covering((-3.0, -3.0), (3.0, 3.0), CostmapConfig(resolution_m=0.05))
+    costmap.mark_segments(np.array([[[-3.0, 0.0], [1.5, 0.0]]]))
+    costmap.inflate()
+    return costmap
+
+
+def _free_along(costmap, path, step_m=0.01):
+    for a, b in itertools.pairwise(path):
+        for s in np.linspace(0.0, 1.0, max(2, int(np.linalg.norm(b - a) / step_m))):
+            if costmap.lethal(costmap.cell_of(a + s * (b - a))):
+                return False
+    return True
+
+
+@pytest.mark.parametrize("name", ["astar", "ompl"])
+def test_global_planners_by_name_find_a_free_path_through_the_gap(name):
+    from navstack.planning.global_planner import GlobalPlannerConfig, make_global_planner
+
+    costmap = _wall_with_gap()
+    planner = make_global_planner(GlobalPlannerConfig(global_planner=name))
+    path = planner.plan(costmap, (-2.0, -2.0), (-2.0, 2.0))
+    assert np.allclose(path[0], (-2.0, -2.0)) and np.allclose(path[-1], (-2.0, 2.0))
+    assert _free_along(costmap, path)
+    assert path[:, 0].max() > 1.5                          # it went round the wall's end
+    length = np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))
+    assert length < 2 * (3.5 + 2.0 + 0.5)                   # no wild detours
+
+
+def test_ompl_reports_a_blocked_goal_with_a_typed_error():
+    from navstack.planning.ompl_planner import OmplConfig, OmplPlanner
+
+    costmap = _wall_with_gap()
+    with pytest.raises(GoalOccupied):
+        OmplPlanner(OmplConfig()).plan(costmap, (-2.0, -2.0), (-2.0, 0.05))
