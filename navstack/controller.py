@@ -46,8 +46,9 @@ class WheelCommands:
 class ControllerConfig(StrictConfig):
     compensation: CompensationConfig = CompensationConfig()
     steering: SteeringConfig = SteeringConfig()
-    min_wheel_speed_m_s: float = param(1e-3, gt=0.0, unit="m/s",
-                                       doc="below this a wheel stops and keeps its angle")
+    min_wheel_speed_m_s: float = param(0.01, gt=0.0, unit="m/s",
+                                       doc="below this a wheel keeps its angle and drives the "
+                                           "part of its velocity along it")
 
 
 class SwerveController:

@@ -69,7 +69,9 @@ def select_setpoints(wheel_velocities_r: ArrayLike, current_steer_rad: ArrayLike
                      min_speed_m_s: float = 1e-4) -> WheelSetpoints:
     """Steering angles and drive rates for wheel velocities, with the flip rule.
 
-    A wheel asked for (almost) no velocity keeps its last target angle and stops.
+    A wheel asked for less than ``min_speed_m_s`` keeps its last target angle and drives the
+    component of its velocity along it (zero for zero): tiny corrections, such as pose-estimate
+    noise at standstill, must not make the wheels steer to and fro.
     """
     v = np.asarray(wheel_velocities_r, dtype=float)
     current = np.asarray(current_steer_rad, dtype=float)
@@ -86,8 +88,9 @@ def select_setpoints(wheel_velocities_r: ArrayLike, current_steer_rad: ArrayLike
     columns = np.arange(len(speed))
     steer = candidates[choice, columns]
     rate = signs[choice, 0] * speed / wheel_radius_m
-    still = speed < min_speed_m_s
-    return WheelSetpoints(np.where(still, last, steer), np.where(still, 0.0, rate))
+    slow = speed < min_speed_m_s
+    along_last = (v[:, 0] * np.cos(last) + v[:, 1] * np.sin(last)) / wheel_radius_m
+    return WheelSetpoints(np.where(slow, last, steer), np.where(slow, along_last, rate))
 
 
 def wheel_velocities_from_states(steer_rad: ArrayLike, drive_rate_rad_s: ArrayLike,

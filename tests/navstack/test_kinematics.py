@@ -153,13 +153,15 @@ def test_flip_rule_prefers_the_target_near_the_last_one_among_allowed():
     np.testing.assert_allclose(sp.drive_rate_rad_s, np.array([1, -1, 1, -1]) * 0.2 / R_WHEEL)
 
 
-def test_zero_velocity_keeps_last_target_and_stops():
+def test_slow_wheels_keep_their_angle_and_drive_the_component_along_it():
     v = np.array([[0.0, 0.0], [5e-5, -5e-5], [0.2, 0.0], [0.0, 0.0]])
     current = np.array([0.3, -1.0, 0.1, 2.0])
     last = np.array([0.25, -1.1, 1.0, 2.2])
     sp = select_setpoints(v, current, last, R_WHEEL, min_speed_m_s=1e-4)
     np.testing.assert_array_equal(sp.steer_rad[[0, 1, 3]], last[[0, 1, 3]])
-    np.testing.assert_array_equal(sp.drive_rate_rad_s[[0, 1, 3]], 0.0)
+    np.testing.assert_array_equal(sp.drive_rate_rad_s[[0, 3]], 0.0)
+    along = 5e-5 * (np.cos(-1.1) - np.sin(-1.1)) / R_WHEEL      # v . (cos psi, sin psi) / r
+    assert sp.drive_rate_rad_s[1] == pytest.approx(along, rel=1e-12)
     assert sp.steer_rad[2] == pytest.approx(0.0)
     assert sp.drive_rate_rad_s[2] == pytest.approx(0.2 / R_WHEEL)
 
