@@ -24,7 +24,14 @@ def test_wheels_on_the_belt_roll_against_it_while_the_robot_stands_still():
     # after the 3 s ramp the on-belt wheels turn at belt speed; the average includes the ramp
     assert m["mean_abs_drive_cmd_on_belt_rad_s"] == pytest.approx(
         WHEEL_RATE_AT_BELT_SPEED * (60.0 - 1.5) / 60.0, rel=0.02)
-    assert m["mean_abs_drive_cmd_off_belt_rad_s"] < 0.01
+    # off the belt only the EKF's small pose corrections move the wheels
+    assert m["mean_abs_drive_cmd_off_belt_rad_s"] < 0.02 * m["mean_abs_drive_cmd_on_belt_rad_s"]
+
+
+def test_with_exact_belt_and_pose_the_wheels_off_the_belt_stand_still():
+    m = hold(sensing="ideal", localization="truth", duration_s=20.0)
+    assert m["mean_abs_drive_cmd_off_belt_rad_s"] < 0.001
+    assert m["mean_abs_drive_cmd_on_belt_rad_s"] > 0.9
 
 
 def test_nominal_hold_is_dragged_and_loads_the_wheels():
