@@ -70,13 +70,16 @@ class Association:
     d2: float
 
 
-def line_of_segment(points_w: FloatArray, viewpoint_w: FloatArray) -> tuple[FloatArray, float]:
-    """Unit normal n (pointing from the viewpoint towards the line) and rho = n . p_line."""
-    direction = points_w[1] - points_w[0]
-    normal = np.array([-direction[1], direction[0]]) / np.linalg.norm(direction)
-    rho = float(normal @ points_w[0])
-    if rho - normal @ viewpoint_w < 0.0:
-        normal, rho = -normal, -rho
+def lines_of_segments(segments_w: FloatArray,
+                      viewpoint_w: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Unit normals n (K, 2), pointing from the viewpoint towards each segment's line, and
+    rho = n . p_line (K,), for segments (K, 2, 2)."""
+    direction = segments_w[:, 1] - segments_w[:, 0]
+    normal = (np.column_stack((-direction[:, 1], direction[:, 0]))
+              / np.linalg.norm(direction, axis=1)[:, None])
+    rho = np.einsum("ki,ki->k", normal, segments_w[:, 0])
+    flip = rho - normal @ viewpoint_w < 0.0
+    normal[flip], rho[flip] = -normal[flip], -rho[flip]
     return normal, rho
 
 
@@ -99,7 +102,6 @@ class BeltEkf:
         self.P = np.diag([config.initial_sigma_xy_m**2, config.initial_sigma_xy_m**2,
                           config.initial_sigma_theta_rad**2, config.initial_sigma_p_b_m**2])
         self._last: tuple[Twist2D, float] | None = None
-        self.associations: list[Association] = []
         self._static_lines = np.array([seg.points for seg in static_map.features_w.segments]
                                       ).reshape(-1, 2, 2)
         self._static_corners = np.array(static_map.features_w.corners, dtype=float).reshape(-1, 2)
@@ -182,14 +184,15 @@ class BeltEkf:
                 np.concatenate((np.zeros(len(static), bool), np.ones(len(moving), bool))))
 
     def _best(self, innovations: FloatArray, H: FloatArray, R: FloatArray,
-              acceptable: np.ndarray) -> int | None:
-        """Index of the candidate with the smallest Mahalanobis distance inside the gate."""
+              acceptable: np.ndarray) -> tuple[int, float] | None:
+        """(index, d^2) of the candidate with the smallest Mahalanobis distance in the gate."""
         S = np.einsum("kij,jl,kml->kim", H, self.P, H) + R
         d2 = np.einsum("ki,kij,kj->k", innovations, np.linalg.inv(S), innovations)
         d2 = np.where(acceptable & (d2 < self.config.gate_chi2), d2, np.inf)
         if len(d2) == 0 or not np.isfinite(d2.min()):
             return None
-        return int(np.argmin(d2))
+        best = int(np.argmin(d2))
+        return best, float(d2[best])
 
     def update_line(self, alpha_rad: float, rho_m: float, cov: ArrayLike,
                     endpoints_r: ArrayLike) -> Association | None:
@@ -198,12 +201,9 @@ class BeltEkf:
         points, moving = self._candidates("line")
         if len(points) == 0:
             return None
+        normal, rho_w = lines_of_segments(points, self.x[:2])
         direction = points[:, 1] - points[:, 0]
         length = np.linalg.norm(direction, axis=1)
-        normal = np.column_stack((-direction[:, 1], direction[:, 0])) / length[:, None]
-        rho_w = np.einsum("ki,ki->k", normal, points[:, 0])
-        flip = rho_w - normal @ self.x[:2] < 0.0
-        normal[flip], rho_w[flip] = -normal[flip], -rho_w[flip]
         predicted_alpha = np.arctan2(normal[:, 1], normal[:, 0]) - self.x[2]
         innovations = np.column_stack((wrap_angle(alpha - predicted_alpha),
                                        rho - (rho_w - normal @ self.x[:2])))
@@ -218,8 +218,11 @@ class BeltEkf:
         overlaps = (along.max(axis=1) >= -margin) & (along.min(axis=1) <= length + margin)
         R = np.asarray(cov, dtype=float)
         best = self._best(innovations, H, R, overlaps)
-        return None if best is None else self._apply(
-            "line", innovations[best], H[best], R, bool(moving[best]))
+        if best is None:
+            return None
+        k, d2 = best
+        self._update(innovations[k], H[k], R)
+        return Association("line", bool(moving[k]), d2)
 
     def update_corner(self, point_r: ArrayLike, cov: ArrayLike) -> Association | None:
         """Fuse one corner measured in R; None if it matches no mapped corner."""
@@ -238,17 +241,11 @@ class BeltEkf:
         H[:, :, 3] = np.where(moving[:, None], rot_t @ self.belt_direction_w, 0.0)
         R = np.asarray(cov, dtype=float)
         best = self._best(innovations, H, R, np.ones(len(corners), dtype=bool))
-        return None if best is None else self._apply(
-            "corner", innovations[best], H[best], R, bool(moving[best]))
-
-    def _apply(self, kind: str, innovation: FloatArray, H: FloatArray, R: FloatArray,
-               moving: bool) -> Association:
-        S = H @ self.P @ H.T + R
-        d2 = float(innovation @ np.linalg.solve(S, innovation))
-        self._update(innovation, H, R)
-        association = Association(kind, moving, d2)
-        self.associations.append(association)
-        return association
+        if best is None:
+            return None
+        k, d2 = best
+        self._update(innovations[k], H[k], R)
+        return Association("corner", bool(moving[k]), d2)
 
     def car_pose_w(self, index: int) -> Pose2D:
         """Eq. 2 at the estimated belt position."""

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from navstack.errors import PlanningError
-from navstack.geometry import FloatArray, Pose2D
+from navstack.geometry import Pose2D
 
 
 class GoalUnreachable(PlanningError):
@@ -59,11 +59,3 @@ def interception_pose_w(robot_m: ArrayLike, goal_w: Pose2D, goal_velocity_m_s: A
     t = interception_time_s(robot_m, goal_w.position, goal_velocity_m_s, robot_speed_m_s)
     x, y = goal_w.position + np.asarray(goal_velocity_m_s, float) * t
     return Pose2D(float(x), float(y), goal_w.theta), t
-
-
-def straight_line_meeting_error_m(robot_m: FloatArray, goal_m: FloatArray, velocity: FloatArray,
-                                  speed: float, t: float) -> float:
-    """How far apart robot and goal are at t if the robot drives straight at the aim point."""
-    aim = goal_m + velocity * t
-    direction = (aim - robot_m) / max(float(np.linalg.norm(aim - robot_m)), 1e-12)
-    return float(np.linalg.norm(robot_m + direction * speed * t - aim))

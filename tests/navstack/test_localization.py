@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle
-from navstack.localization import BeltEkf, EkfConfig, canonical_line, line_of_segment
+from navstack.localization import BeltEkf, EkfConfig, canonical_line, lines_of_segments
 from navstack.map import CarLine, FeatureSet, Segment, StaticMap
 from navstack.surface import Belt, SpeedSchedule
 
@@ -25,9 +25,9 @@ CARS = CarLine(BELT, 4.5, 1.8, 6.0, first_car_x_b_m=50.0, lateral_y_b_m=1.0,
 
 def _line_measurement(segment_w, pose, rng, sigma):
     points_r = pose.inverse_transform(segment_w.points)
-    normal, rho = line_of_segment(points_r, np.zeros(2))
-    alpha = math.atan2(normal[1], normal[0]) + rng.normal(0, sigma[0])
-    return alpha, rho + rng.normal(0, sigma[1]), np.diag(np.square(sigma)), points_r
+    normals, rhos = lines_of_segments(points_r[None], np.zeros(2))
+    alpha = math.atan2(normals[0, 1], normals[0, 0]) + rng.normal(0, sigma[0])
+    return alpha, rhos[0] + rng.normal(0, sigma[1]), np.diag(np.square(sigma)), points_r
 
 
 def _corner_measurement(corner_w, pose, rng, sigma):

@@ -148,16 +148,14 @@ def test_ompl_reports_a_blocked_goal_with_a_typed_error():
 
 def test_interception_of_a_goal_moving_at_belt_speed():
     from navstack.geometry import Pose2D
-    from navstack.planning.moving_goal import (
-        GoalUnreachable,
-        interception_pose_w,
-        straight_line_meeting_error_m,
-    )
+    from navstack.planning.moving_goal import GoalUnreachable, interception_pose_w
 
     robot, goal = np.array([0.0, -3.0]), Pose2D(-1.0, -1.65, 1.57)
     belt = np.array([0.0789, 0.0])
     aim, t = interception_pose_w(robot, goal, belt, 0.3)
-    assert straight_line_meeting_error_m(robot, goal.position, belt, 0.3, t) < 1e-9
+    # driving straight at the aim point at full speed meets the goal there at t
+    direction = (aim.position - robot) / np.linalg.norm(aim.position - robot)
+    assert np.linalg.norm(robot + direction * 0.3 * t - aim.position) < 1e-9
     assert aim.x == pytest.approx(-1.0 + 0.0789 * t) and aim.y == pytest.approx(-1.65)
     # brute force: the first time on a fine grid at which the goal is within reach
     times = np.arange(0.0, 30.0, 1e-4)
