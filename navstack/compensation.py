@@ -21,6 +21,7 @@ Two refinements over the paper's listing, both off when set to zero:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,11 +46,12 @@ def surface_velocity_at_wheels_r(surface: Surface, pose_w: Pose2D, wheel_xy_m: F
     """Surface velocity (m/s, in R) under each wheel's contact patch, ``lookahead_s`` ahead."""
     ahead_r = wheel_xy_m + wheel_velocities_r * config.lookahead_s
     centers_w = pose_w.transform(ahead_r)
-    patch_dirs_w = np.column_stack((np.cos(steer_rad + pose_w.theta),
-                                    np.sin(steer_rad + pose_w.theta)))
-    v_surf_w = surface.mean_velocity_along(centers_w, patch_dirs_w, config.contact_patch_length_m,
-                                           t_s + config.lookahead_s)
-    return rotate(v_surf_w, -pose_w.theta)
+    headings_w = (np.asarray(steer_rad, dtype=float) + pose_w.theta).tolist()
+    patch_dirs_w = [(math.cos(h), math.sin(h)) for h in headings_w]
+    v_surf_w = surface.mean_velocities_along(centers_w.tolist(), patch_dirs_w,
+                                             config.contact_patch_length_m,
+                                             t_s + config.lookahead_s)
+    return rotate(np.array(v_surf_w).reshape(-1, 2), -pose_w.theta)
 
 
 def compensate(wheel_velocities_r: FloatArray, v_surf_r: FloatArray) -> FloatArray:

@@ -86,5 +86,6 @@ class SwerveController:
                                      g.wheel_radius_m, self.config.min_wheel_speed_m_s)
         self._last_target = setpoints.steer_rad
         steer_rate = self._steering.rate_command(setpoints.steer_rad, wheels.steer_rad, dt_s)
-        steer_rate = np.clip(steer_rate, -g.max_steer_rate_rad_s, g.max_steer_rate_rad_s)
+        steer_rate = np.minimum(np.maximum(steer_rate, -g.max_steer_rate_rad_s),   # np.clip
+                                g.max_steer_rate_rad_s)
         return WheelCommands(steer_rate, setpoints.drive_rate_rad_s, setpoints.steer_rad, v_surf)

@@ -52,6 +52,7 @@ using 2D laser rangefinder", IROS 2005: split-and-merge; Borges & Aldon, J. Inte
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -151,17 +152,18 @@ def clusters(ranges_m: FloatArray, increment_rad: float, points_r: FloatArray,
     d_max = d_max + config.breakpoint_sigmas * config.range_noise_m
     jump = np.linalg.norm(points_r[idx[1:]] - points_r[idx[:-1]], axis=1)
     breaks = (step > config.max_gap_beams + 1) | (dphi >= lam) | (jump > d_max)
-    return np.split(idx, np.flatnonzero(breaks) + 1)
+    bounds = [0, *(np.flatnonzero(breaks) + 1).tolist(), len(idx)]
+    return [idx[start:end] for start, end in itertools.pairwise(bounds)]     # np.split
 
 
 def _chord_distances(points: FloatArray) -> FloatArray:
     """Distance of each point (n, 2) from the chord through the first and last point."""
-    chord = points[-1] - points[0]
-    length = math.hypot(*chord)
     rel = points - points[0]
+    chord_x, chord_y = rel[-1].tolist()
+    length = math.hypot(chord_x, chord_y)
     if length < 1e-12:
         return np.hypot(rel[:, 0], rel[:, 1])
-    return np.abs(rel[:, 0] * chord[1] - rel[:, 1] * chord[0]) / length
+    return np.abs(rel[:, 0] * chord_y - rel[:, 1] * chord_x) / length
 
 
 def split(points: FloatArray, threshold_m: float) -> list[tuple[int, int]]:
@@ -171,7 +173,7 @@ def split(points: FloatArray, threshold_m: float) -> list[tuple[int, int]]:
         start, end = stack.pop()
         if end - start >= 2:
             dist = _chord_distances(points[start:end + 1])
-            k = int(np.argmax(dist[1:-1])) + 1
+            k = int(dist[1:-1].argmax()) + 1
             if dist[k] > threshold_m:
                 stack += [(start + k, end), (start, start + k)]
                 continue
@@ -213,17 +215,21 @@ class RunFits:
 
     def __init__(self, points_r: FloatArray) -> None:
         self.points = points_r
-        self._origin = points_r.mean(axis=0)
-        d = points_r - self._origin
-        moments = np.column_stack([d, d * d, d[:, 0] * d[:, 1]])     # x, y, xx, yy, xy
-        self._cum = np.vstack([np.zeros(5), np.cumsum(moments, axis=0)])
+        origin = points_r.mean(axis=0)
+        self._origin = origin.tolist()
+        d = points_r - origin
+        moments = np.zeros((len(d) + 1, 5))       # a zero row, then x, y, xx, yy, xy per point
+        moments[1:, :2] = d
+        moments[1:, 2:4] = d * d
+        moments[1:, 4] = d[:, 0] * d[:, 1]
+        self._cum = moments.cumsum(axis=0)
 
     def line(self, start: int, end: int) -> Line:
         """TLS line through points[start..end] (inclusive)."""
         n = end - start + 1
         sx, sy, sxx, syy, sxy = (self._cum[end + 1] - self._cum[start]).tolist()
         cx, cy = sx / n, sy / n
-        ox, oy = self._origin.tolist()
+        ox, oy = self._origin
         return _tls(cx + ox, cy + oy, sxx - n * cx * cx, syy - n * cy * cy, sxy - n * cx * cy)
 
     def residuals(self, line: Line, start: int, end: int) -> FloatArray:
@@ -231,7 +237,7 @@ class RunFits:
 
     def max_residual(self, start: int, end: int) -> float:
         """Largest distance of points[start..end] from their own TLS line."""
-        return float(np.abs(self.residuals(self.line(start, end), start, end)).max())
+        return float(np.maximum.reduce(np.abs(self.residuals(self.line(start, end), start, end))))
 
 
 def merge(fits: RunFits, runs: list[tuple[int, int]],
@@ -263,8 +269,8 @@ def refine_breaks(fits: RunFits, runs: list[tuple[int, int]]) -> list[tuple[int,
             continue
         d_a = fits.residuals(fits.line(s_a, e_a), s_a, e_b) ** 2
         d_b = fits.residuals(fits.line(s_b, e_b), s_a, e_b) ** 2
-        cost = np.cumsum(d_a) + (d_b.sum() - np.cumsum(d_b))   # A takes the union's [:k + 1]
-        k = int(np.argmin(cost[1:-2])) + 1                      # each keeps >= 2 points
+        cost = d_a.cumsum() + (np.add.reduce(d_b) - d_b.cumsum())   # A takes the union's [:k + 1]
+        k = int(cost[1:-2].argmin()) + 1                            # each keeps >= 2 points
         runs[i], runs[i + 1] = (s_a, s_a + k), (s_a + k + 1, e_b)
     return runs
 
@@ -288,14 +294,14 @@ def segment_cluster(points_r: FloatArray, threshold_m: float,
 def line_covariance(points_r: FloatArray, beam_dirs_r: FloatArray, alpha_rad: float,
                     range_noise_m: float) -> FloatArray:
     """First-order covariance (2, 2) of the TLS (alpha, rho) from range noise (step 4)."""
-    normal = np.array([math.cos(alpha_rad), math.sin(alpha_rad)])
-    tangent = np.array([-normal[1], normal[0]])
-    s = points_r @ tangent
-    s_bar = float(s.mean())
-    a = -(s - s_bar) / float((s - s_bar) @ (s - s_bar))
+    cos_a, sin_a = math.cos(alpha_rad), math.sin(alpha_rad)
+    s = points_r @ np.array([-sin_a, cos_a])
+    s_bar = float(np.add.reduce(s)) / len(s)                  # s.mean()
+    centred = s - s_bar
+    a = -centred / float(centred @ centred)
     b = 1.0 / len(s) + s_bar * a
-    var = (range_noise_m * (beam_dirs_r @ normal)) ** 2
-    ab = np.stack([a, b])
+    var = (range_noise_m * (beam_dirs_r @ np.array([cos_a, sin_a]))) ** 2
+    ab = np.array([a, b])
     return (ab * var) @ ab.T
 
 
@@ -305,11 +311,12 @@ def _line_feature(points_r: FloatArray, dirs_r: FloatArray,
     alpha, rho = fit_line(points_r)
     normal = np.array([math.cos(alpha), math.sin(alpha)])
     ends = points_r[[0, -1]]
-    ends = ends - np.outer(ends @ normal - rho, normal)
-    if math.dist(ends[0], ends[1]) < config.min_length_m:
+    ends = ends - (ends @ normal - rho)[:, None] * normal
+    if math.dist(*ends.tolist()) < config.min_length_m:
         return None
     cov = line_covariance(points_r, dirs_r, alpha, config.range_noise_m)
-    spacing = (math.dist(points_r[0], points_r[1]), math.dist(points_r[-1], points_r[-2]))
+    first, second, last_but_one, last = points_r[[0, 1, -2, -1]].tolist()
+    spacing = (math.dist(first, second), math.dist(last, last_but_one))
     return LineFeature(alpha, rho, _readonly(cov), _readonly(ends), len(points_r), spacing)
 
 
@@ -340,8 +347,8 @@ def intersect(first: LineFeature, second: LineFeature) -> tuple[FloatArray, Floa
     A_inv = np.linalg.inv(A)
     p = A_inv @ np.array([first.rho_m, second.rho_m])
     along = [float(p @ [-math.sin(a), math.cos(a)]) for a in (a1, a2)]
-    J = np.column_stack([-along[0] * A_inv[:, 0], A_inv[:, 0],
-                         -along[1] * A_inv[:, 1], A_inv[:, 1]])
+    # columns: -along_1 A^-1 e_1, A^-1 e_1, -along_2 A^-1 e_2, A^-1 e_2
+    J = A_inv[:, [0, 0, 1, 1]] * np.array([-along[0], 1.0, -along[1], 1.0])
     C = np.zeros((4, 4))
     C[:2, :2], C[2:, 2:] = first.cov, second.cov
     return p, J @ C @ J.T
@@ -350,7 +357,7 @@ def intersect(first: LineFeature, second: LineFeature) -> tuple[FloatArray, Floa
 def _leg_direction(line: LineFeature, end: int) -> FloatArray:
     """Unit vector along the segment from endpoint ``end`` towards the other one."""
     d = line.endpoints_r[1 - end] - line.endpoints_r[end]
-    return d / np.linalg.norm(d)
+    return d / math.sqrt(d @ d)                                # np.linalg.norm(d)
 
 
 def _allowed_gap(line: LineFeature, end: int, config: FeatureConfig) -> float:
@@ -369,8 +376,10 @@ def _corner_pair(first: LineFeature, second: LineFeature, end_i: int, end_j: int
             <= math.radians(config.corner_max_angle_deg)):
         return None
     point, cov = intersect(first, second)
-    if (math.dist(point, first.endpoints_r[end_i]) > _allowed_gap(first, end_i, config)
-            or math.dist(point, second.endpoints_r[end_j]) > _allowed_gap(second, end_j, config)):
+    p = point.tolist()
+    if (math.dist(p, first.endpoints_r[end_i].tolist()) > _allowed_gap(first, end_i, config)
+            or math.dist(p, second.endpoints_r[end_j].tolist())
+            > _allowed_gap(second, end_j, config)):
         return None
     return point, cov, angle
 
@@ -380,17 +389,19 @@ def find_corners(lines: tuple[LineFeature, ...] | list[LineFeature],
     """Corners (step 5) between every pair of lines whose endpoints nearly meet."""
     if len(lines) < 2:
         return ()
+    n = len(lines)
     ends = np.stack([line.endpoints_r for line in lines])              # (L, 2 ends, 2)
     gaps = np.linalg.norm(ends[:, None, :, None, :] - ends[None, :, None, :, :], axis=-1)
-    nearest = gaps.reshape(len(lines), len(lines), 4).argmin(axis=2)   # (L, L): end_i * 2 + end_j
+    nearest = gaps.reshape(n, n, 4).argmin(axis=2)                     # (L, L): end_i * 2 + end_j
+    end_i, end_j = np.divmod(nearest, 2)
+    allowed = (config.corner_max_gap_m                                 # _allowed_gap, (L, 2 ends)
+               + config.corner_gap_spacings * np.array([line.end_spacing_m for line in lines]))
+    rows, cols = np.indices((n, n))
+    reach = allowed[rows, end_i] + allowed[cols, end_j]
+    close = np.triu(gaps.reshape(n, n, 4)[rows, cols, nearest] <= reach, k=1)
     corners = []
-    for i, j in zip(*np.triu_indices(len(lines), k=1), strict=True):
-        end_i, end_j = divmod(int(nearest[i, j]), 2)
-        reach = (_allowed_gap(lines[i], end_i, config)
-                 + _allowed_gap(lines[j], end_j, config))
-        if gaps[i, j, end_i, end_j] > reach:
-            continue
-        found = _corner_pair(lines[i], lines[j], end_i, end_j, config)
+    for i, j in zip(*np.nonzero(close), strict=True):
+        found = _corner_pair(lines[i], lines[j], int(end_i[i, j]), int(end_j[i, j]), config)
         if found is not None:
             point, cov, angle = found
             corners.append(CornerFeature(_readonly(point), _readonly(cov), (int(i), int(j)),

@@ -19,12 +19,13 @@ A (v_x, v_y, omega)^T = [v_1x, v_1y, ..., v_4x, v_4y]^T with rows (1, 0, -y_i), 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from navstack.geometry import FloatArray, Twist2D, wrap_angle
+from navstack.geometry import FloatArray, Twist2D, wrap_scalar
 from navstack.robot import SwerveGeometry
 
 FLIP_WEIGHT_CURRENT = 0.6
@@ -49,9 +50,9 @@ class WheelStates:
 
 def wheel_velocities(twist_r: Twist2D, wheel_xy_m: ArrayLike) -> FloatArray:
     """Eq. 1: velocity (m/s, in R) of each wheel's steering axis, shape (N, 2)."""
-    xy = np.asarray(wheel_xy_m, dtype=float)
-    return np.column_stack((twist_r.vx - twist_r.omega * xy[:, 1],
-                            twist_r.vy + twist_r.omega * xy[:, 0]))
+    vx, vy, omega = twist_r.vx, twist_r.vy, twist_r.omega
+    return np.array([(vx - omega * y, vy + omega * x)
+                     for x, y in np.asarray(wheel_xy_m, dtype=float).tolist()]).reshape(-1, 2)
 
 
 def limit_wheel_speeds(wheel_velocities_r: ArrayLike, max_speed_m_s: float) -> FloatArray:
@@ -60,7 +61,7 @@ def limit_wheel_speeds(wheel_velocities_r: ArrayLike, max_speed_m_s: float) -> F
     One common factor keeps the direction of the body motion: slower, not a different path.
     """
     v = np.asarray(wheel_velocities_r, dtype=float)
-    fastest = float(np.max(np.linalg.norm(v, axis=1), initial=0.0))
+    fastest = max([0.0] + [math.sqrt(x * x + y * y) for x, y in v.tolist()])
     return v if fastest <= max_speed_m_s else v * (max_speed_m_s / fastest)
 
 
@@ -73,32 +74,44 @@ def select_setpoints(wheel_velocities_r: ArrayLike, current_steer_rad: ArrayLike
     component of its velocity along it (zero for zero): tiny corrections, such as pose-estimate
     noise at standstill, must not make the wheels steer to and fro.
     """
-    v = np.asarray(wheel_velocities_r, dtype=float)
-    current = np.asarray(current_steer_rad, dtype=float)
-    last = np.asarray(last_target_rad, dtype=float)
-    speed = np.linalg.norm(v, axis=1)
-    phi = np.arctan2(v[:, 1], v[:, 0])
-    candidates = np.stack((phi, wrap_angle(phi + np.pi)))          # (2, N)
-    signs = np.array([[1.0], [-1.0]])
-    turn = np.abs(wrap_angle(candidates - current))
-    cost = (FLIP_WEIGHT_CURRENT * turn
-            + FLIP_WEIGHT_LAST_TARGET * np.abs(wrap_angle(candidates - last)))
-    cost = np.where(turn <= 0.5 * np.pi + 1e-9, cost, np.inf)
-    choice = np.argmin(cost, axis=0)
-    columns = np.arange(len(speed))
-    steer = candidates[choice, columns]
-    rate = signs[choice, 0] * speed / wheel_radius_m
-    slow = speed < min_speed_m_s
-    along_last = (v[:, 0] * np.cos(last) + v[:, 1] * np.sin(last)) / wheel_radius_m
-    return WheelSetpoints(np.where(slow, last, steer), np.where(slow, along_last, rate))
+    v = np.asarray(wheel_velocities_r, dtype=float).reshape(-1, 2)
+    phi = np.arctan2(v[:, 1], v[:, 0]).tolist()      # numpy's arctan2: it rounds unlike math's
+    current_rad, last_rad = (_per_wheel(a, len(phi)) for a in (current_steer_rad, last_target_rad))
+    steer, rate = [], []
+    for (vx, vy), phi_i, current, last in zip(v.tolist(), phi, current_rad, last_rad,
+                                              strict=True):
+        speed = math.sqrt(vx * vx + vy * vy)
+        if speed < min_speed_m_s:
+            steer.append(last)
+            rate.append((vx * math.cos(last) + vy * math.sin(last)) / wheel_radius_m)
+            continue
+        best = None                                     # (cost, angle, sign), first one on ties
+        for angle, sign in ((phi_i, 1.0), (wrap_scalar(phi_i + math.pi), -1.0)):
+            turn = abs(wrap_scalar(angle - current))
+            if turn <= 0.5 * math.pi + 1e-9:
+                cost = (FLIP_WEIGHT_CURRENT * turn
+                        + FLIP_WEIGHT_LAST_TARGET * abs(wrap_scalar(angle - last)))
+                if best is None or cost < best[0]:
+                    best = (cost, angle, sign)
+        _, angle, sign = best if best is not None else (0.0, phi_i, 1.0)
+        steer.append(angle)
+        rate.append(sign * speed / wheel_radius_m)
+    return WheelSetpoints(np.array(steer), np.array(rate))
+
+
+def _per_wheel(values: ArrayLike, wheels: int) -> list[float]:
+    """Values given per wheel (or one for all) as a list of floats, one per wheel."""
+    array = np.asarray(values, dtype=float)
+    return (array if array.shape == (wheels,) else np.broadcast_to(array, (wheels,))).tolist()
 
 
 def wheel_velocities_from_states(steer_rad: ArrayLike, drive_rate_rad_s: ArrayLike,
                                  wheel_radius_m: float) -> FloatArray:
     """Rolling velocity (m/s, in R) of each wheel from its steering angle and drive rate."""
-    steer = np.asarray(steer_rad, dtype=float)
-    speed = np.asarray(drive_rate_rad_s, dtype=float) * wheel_radius_m
-    return np.column_stack((speed * np.cos(steer), speed * np.sin(steer)))
+    steers = np.asarray(steer_rad, dtype=float).tolist()
+    speeds = (np.asarray(drive_rate_rad_s, dtype=float) * wheel_radius_m).tolist()
+    return np.array([(speed * math.cos(psi), speed * math.sin(psi))
+                     for psi, speed in zip(steers, speeds, strict=True)]).reshape(-1, 2)
 
 
 def _eq1_matrix(wheel_xy_m: FloatArray) -> FloatArray:

@@ -35,16 +35,19 @@ belt's direction of travel), so a car seen by the laser corrects pose and p_b to
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, Pose2D, Twist2D, rotate, wrap_angle
+from navstack.geometry import FloatArray, Pose2D, Twist2D, rotate, wrap_angle, wrap_scalar
 from navstack.map import FeatureSet, StaticMap
 
 DOF = 4
+_EYE = np.eye(DOF)
+_LEFT_NORMAL = np.array([-1.0, 1.0])  # (d_x, d_y)[::-1] * this = (-d_y, d_x), exactly
 
 
 @dataclass(frozen=True)
@@ -75,19 +78,70 @@ def lines_of_segments(segments_w: FloatArray,
     """Unit normals n (K, 2), pointing from the viewpoint towards each segment's line, and
     rho = n . p_line (K,), for segments (K, 2, 2)."""
     direction = segments_w[:, 1] - segments_w[:, 0]
-    normal = (np.column_stack((-direction[:, 1], direction[:, 0]))
-              / np.linalg.norm(direction, axis=1)[:, None])
+    normal = direction[:, ::-1] * _LEFT_NORMAL / np.linalg.norm(direction, axis=1)[:, None]
     rho = np.einsum("ki,ki->k", normal, segments_w[:, 0])
-    flip = rho - normal @ viewpoint_w < 0.0
-    normal[flip], rho[flip] = -normal[flip], -rho[flip]
+    sign = np.where(rho - normal @ viewpoint_w < 0.0, -1.0, 1.0)   # flip towards the line
+    normal *= sign[:, None]
+    rho *= sign
     return normal, rho
+
+
+@dataclass(frozen=True)
+class _MappedLines:
+    """The mapped segments a line feature may match, one row each: the static ones, then the
+    nearby cars' at p_b = 0 (a car's row moves by p_b u_b)."""
+
+    units: FloatArray          # (K, 2) unit directions t
+    lengths_m: FloatArray      # (K,)
+    start_along_m: FloatArray  # (K,) t . start
+    along_per_p_b: FloatArray  # (K,) t . u_b for a car, 0 for a static segment
+    rows: tuple[tuple[float, float, float, float, bool], ...]  # start x, y, n = (-t_y, t_x), car
+
+    @classmethod
+    def of(cls, segments_w: FloatArray, moving: np.ndarray,
+           belt_direction_w: FloatArray) -> _MappedLines:
+        starts = segments_w[:, 0]
+        direction = segments_w[:, 1] - starts
+        lengths = np.linalg.norm(direction, axis=1)
+        units = direction / lengths[:, None]
+        normals = direction[:, ::-1] * _LEFT_NORMAL / lengths[:, None]
+        rows = tuple((*start, *normal, bool(car)) for start, normal, car
+                     in zip(starts.tolist(), normals.tolist(), moving, strict=True))
+        return cls(units, lengths, np.einsum("ki,ki->k", units, starts),
+                   np.where(moving, units @ belt_direction_w, 0.0), rows)
+
+    def overlapping(self, measured_w: FloatArray, p_b_m: float, margin_m: float) -> list[int]:
+        """Rows whose segment the measured one (endpoints (2, 2) in W) overlaps, within the
+        margin: the endpoints' positions along the segment, s = t . (p - start), reach into
+        [-margin, length + margin]."""
+        along = measured_w @ self.units.T - (self.start_along_m + p_b_m * self.along_per_p_b)
+        near = ((np.maximum(along[0], along[1]) >= -margin_m)
+                & (np.minimum(along[0], along[1]) <= self.lengths_m + margin_m))
+        return np.flatnonzero(near).tolist()
 
 
 def canonical_line(alpha_rad: float, rho_m: float) -> tuple[float, float]:
     """The same line with rho >= 0."""
     if rho_m < 0.0:
-        return wrap_angle(alpha_rad + math.pi), -rho_m
-    return wrap_angle(alpha_rad), rho_m
+        return wrap_scalar(alpha_rad + math.pi), -rho_m
+    return wrap_scalar(alpha_rad), rho_m
+
+
+def _line_innovation(row: tuple[float, float, float, float, bool], alpha: float, rho: float,
+                     state: list[float], belt_direction: list[float],
+                     ) -> tuple[tuple[float, float], tuple[float, float, float, float]]:
+    """Innovation (alpha, rho) of a measured line against one mapped line (a row of
+    :class:`_MappedLines`) and the rho row of H, in plain floats."""
+    start_x, start_y, nx, ny, moving = row
+    x, y, theta, p_b = state
+    ux, uy = belt_direction
+    if moving:
+        start_x, start_y = start_x + ux * p_b, start_y + uy * p_b
+    rho_w, n_dot_p = nx * start_x + ny * start_y, nx * x + ny * y
+    if rho_w - n_dot_p < 0.0:                      # orient the normal away from the robot
+        nx, ny, rho_w, n_dot_p = -nx, -ny, -rho_w, -n_dot_p
+    nu = (wrap_scalar(alpha - (math.atan2(ny, nx) - theta)), rho - (rho_w - n_dot_p))
+    return nu, (-nx, -ny, 0.0, nx * ux + ny * uy if moving else 0.0)
 
 
 class BeltEkf:
@@ -106,6 +160,7 @@ class BeltEkf:
                                       ).reshape(-1, 2, 2)
         self._static_corners = np.array(static_map.features_w.corners, dtype=float).reshape(-1, 2)
         self._car_cache: tuple[range, FeatureSet] | None = None
+        self._mapped_lines_cache: _MappedLines | None = None    # for the cached cars
 
     @property
     def pose_w(self) -> Pose2D:
@@ -131,13 +186,12 @@ class BeltEkf:
         v_prev_w = rotate(previous_twist.linear, theta)
         v_new_w = rotate(twist_r.linear, theta_new)
         dp = 0.5 * dt_s * (v_prev_w + v_new_w)
-        self.x = np.array([x + dp[0], y + dp[1], wrap_angle(theta_new),
+        self.x = np.array([x + dp[0], y + dp[1], wrap_scalar(theta_new),
                            p_b + 0.5 * dt_s * (previous_belt + belt_speed_m_s)])
-        # d p_k / d theta: both rotations depend on theta (theta_new = theta + const)
-        perp = np.array([[0.0, -1.0], [1.0, 0.0]])
-        dp_dtheta = 0.5 * dt_s * (perp @ v_prev_w + perp @ v_new_w)
+        # d p_k / d theta: both rotations depend on theta (theta_new = theta + const), so
+        # d p / d theta = perp dp with perp = [[0, -1], [1, 0]]
         F = np.eye(DOF)
-        F[0:2, 2] = dp_dtheta
+        F[0, 2], F[1, 2] = -dp[1], dp[0]
         c = self.config
         Q = np.diag([c.velocity_noise_m2_s, c.velocity_noise_m2_s, c.yaw_rate_noise_rad2_s,
                      c.belt_noise_m2_s + belt_speed_sigma_m_s**2 * dt_s]) * dt_s
@@ -148,8 +202,8 @@ class BeltEkf:
         S = H @ self.P @ H.T + R
         K = self.P @ H.T @ np.linalg.inv(S)
         self.x = self.x + K @ innovation
-        self.x[2] = wrap_angle(self.x[2])
-        I_KH = np.eye(DOF) - K @ H
+        self.x[2] = wrap_scalar(self.x[2])
+        I_KH = _EYE - K @ H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
 
     def _car_indices(self) -> range:
@@ -169,9 +223,10 @@ class BeltEkf:
                 segments += features.segments
                 corners += features.corners
             self._car_cache = (indices, FeatureSet(tuple(segments), tuple(corners)))
+            self._mapped_lines_cache = None
         return self._car_cache[1]
 
-    def _candidates(self, kind: str) -> tuple[FloatArray, np.ndarray]:
+    def _candidates(self, kind: str, at_p_b_zero: bool = False) -> tuple[FloatArray, np.ndarray]:
         """Mapped lines (K, 2, 2) or corners (K, 2) in W now, and which move with the belt."""
         static = self._static_lines if kind == "line" else self._static_corners
         if self.map.cars is None:
@@ -179,50 +234,89 @@ class BeltEkf:
         cars = self._car_features()
         moving = (np.array([seg.points for seg in cars.segments]).reshape(-1, 2, 2)
                   if kind == "line" else np.array(cars.corners).reshape(-1, 2))
-        moving = moving + self.belt_direction_w * self.x[3]
+        if not at_p_b_zero:
+            moving = moving + self.belt_direction_w * self.x[3]
         return (np.concatenate((static, moving)),
                 np.concatenate((np.zeros(len(static), bool), np.ones(len(moving), bool))))
 
+    def _mapped_lines(self) -> _MappedLines:
+        """The static segments and the nearby cars' as a table (rebuilt when the cars change)."""
+        if self.map.cars is not None:
+            self._car_features()                 # drops the cached table when the cars change
+        if self._mapped_lines_cache is None:
+            segments, moving = self._candidates("line", at_p_b_zero=True)
+            self._mapped_lines_cache = _MappedLines.of(segments, moving, self.belt_direction_w)
+        return self._mapped_lines_cache
+
     def _best(self, innovations: FloatArray, H: FloatArray, R: FloatArray,
               acceptable: np.ndarray) -> tuple[int, float] | None:
-        """(index, d^2) of the candidate with the smallest Mahalanobis distance in the gate."""
-        S = np.einsum("kij,jl,kml->kim", H, self.P, H) + R
-        d2 = np.einsum("ki,kij,kj->k", innovations, np.linalg.inv(S), innovations)
-        d2 = np.where(acceptable & (d2 < self.config.gate_chi2), d2, np.inf)
-        if len(d2) == 0 or not np.isfinite(d2.min()):
+        """(index, d^2) of the candidate with the smallest Mahalanobis distance in the gate.
+
+        d^2 = nu_k^T S_k^-1 nu_k with S_k = H_k P H_k^T + R, for the acceptable candidates only.
+        """
+        rows = np.flatnonzero(acceptable)
+        if len(rows) == 0:
             return None
+        H_rows, nu = H[rows], innovations[rows]
+        S = np.einsum("kij,jl,kml->kim", H_rows, self.P, H_rows) + R
+        d2 = np.einsum("ki,kij,kj->k", nu, np.linalg.inv(S), nu)
         best = int(np.argmin(d2))
-        return best, float(d2[best])
+        if not d2[best] < self.config.gate_chi2:
+            return None
+        return int(rows[best]), float(d2[best])
 
     def update_line(self, alpha_rad: float, rho_m: float, cov: ArrayLike,
                     endpoints_r: ArrayLike) -> Association | None:
-        """Fuse one line feature measured in R; None if it matches no mapped line."""
+        """Fuse one line feature measured in R; None if it matches no mapped line.
+
+        Only the mapped segments the measured one overlaps are candidates, each worked out in
+        plain floats (a dozen per feature: numpy's cost per call would dominate).
+        """
         alpha, rho = canonical_line(alpha_rad, rho_m)
-        points, moving = self._candidates("line")
-        if len(points) == 0:
-            return None
-        normal, rho_w = lines_of_segments(points, self.x[:2])
-        direction = points[:, 1] - points[:, 0]
-        length = np.linalg.norm(direction, axis=1)
-        predicted_alpha = np.arctan2(normal[:, 1], normal[:, 0]) - self.x[2]
-        innovations = np.column_stack((wrap_angle(alpha - predicted_alpha),
-                                       rho - (rho_w - normal @ self.x[:2])))
-        H = np.zeros((len(points), 2, DOF))
-        H[:, 0, 2] = -1.0
-        H[:, 1, 0:2] = -normal
-        H[:, 1, 3] = np.where(moving, normal @ self.belt_direction_w, 0.0)
-        measured_w = self.pose_w.transform(np.asarray(endpoints_r, dtype=float))
-        along = np.einsum("kpi,ki->kp", measured_w[None] - points[:, :1],
-                          direction / length[:, None])
-        margin = self.config.overlap_margin_m
-        overlaps = (along.max(axis=1) >= -margin) & (along.min(axis=1) <= length + margin)
+        lines = self._mapped_lines()
+        measured_w = rotate(np.asarray(endpoints_r, dtype=float), self.x[2]) + self.x[:2]
         R = np.asarray(cov, dtype=float)
-        best = self._best(innovations, H, R, overlaps)
+        gate = self._line_gate(R)
+        state, belt_direction = self.x.tolist(), self.belt_direction_w.tolist()
+        best = None
+        for k in lines.overlapping(measured_w, state[3], self.config.overlap_margin_m):
+            nu, h = _line_innovation(lines.rows[k], alpha, rho, state, belt_direction)
+            d2 = gate(nu, h)
+            if d2 is not None and (best is None or d2 < best[0]):
+                best = (d2, nu, h, lines.rows[k][4])
         if best is None:
             return None
-        k, d2 = best
-        self._update(innovations[k], H[k], R)
-        return Association("line", bool(moving[k]), d2)
+        d2, nu, h, moving = best
+        self._update(np.array(nu), np.array([[0.0, 0.0, -1.0, 0.0], h]), R)
+        return Association("line", moving, d2)
+
+    def _line_gate(self, R: FloatArray) -> Callable[[tuple[float, float], tuple[float, ...]],
+                                                    float | None]:
+        """d^2 = nu^T S^-1 nu of a line innovation if it is inside the gate, else None.
+
+        S = H P H^T + R with H = [[0, 0, -1, 0], h]. d^2 >= nu_alpha^2 / S_00 rules most
+        candidates out before S is complete.
+        """
+        P = self.P.tolist()
+        (p00, p01, p02, p03), (p10, p11, p12, p13), (p20, p21, p22, p23), (p30, p31, p32, p33) = P
+        (r00, r01), (r10, r11) = R.tolist()
+        gate_chi2 = self.config.gate_chi2
+        s00 = p22 + r00
+
+        def d2_in_gate(nu: tuple[float, float], h: tuple[float, ...]) -> float | None:
+            nu_a, nu_r = nu
+            if nu_a * nu_a >= gate_chi2 * s00:
+                return None
+            h0, h1, _, h3 = h
+            s01 = r01 - (p20 * h0 + p21 * h1 + p23 * h3)
+            s10 = r10 - (h0 * p02 + h1 * p12 + h3 * p32)
+            s11 = (h0 * (p00 * h0 + p01 * h1 + p03 * h3) + h1 * (p10 * h0 + p11 * h1 + p13 * h3)
+                   + h3 * (p30 * h0 + p31 * h1 + p33 * h3) + r11)
+            d2 = ((s11 * nu_a * nu_a - (s01 + s10) * nu_a * nu_r + s00 * nu_r * nu_r)
+                  / (s00 * s11 - s01 * s10))
+            return d2 if d2 < gate_chi2 else None
+
+        return d2_in_gate
 
     def update_corner(self, point_r: ArrayLike, cov: ArrayLike) -> Association | None:
         """Fuse one corner measured in R; None if it matches no mapped corner."""

@@ -15,6 +15,8 @@ per wheel, at each contact point, before the least-squares inverse of Eq. 1::
 
 from __future__ import annotations
 
+import numpy as np
+
 from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle
 from navstack.kinematics import TwistFromWheels, WheelStates, wheel_velocities_from_states
 from navstack.robot import SwerveGeometry
@@ -32,7 +34,8 @@ class RectifiedOdometry:
                 t_s: float) -> Twist2D:
         rolling = wheel_velocities_from_states(wheels.steer_rad, wheels.drive_rate_rad_s,
                                                self.geometry.wheel_radius_m)
-        v_surf_w = surface.velocity_at(pose_w.transform(self.geometry.wheel_xy_m), t_s)
+        points_w = pose_w.transform(self.geometry.wheel_xy_m).tolist()
+        v_surf_w = np.array(surface.velocities_at(points_w, t_s)).reshape(-1, 2)
         return self._twist_from_wheels.from_velocities(rolling + rotate(v_surf_w, -pose_w.theta))
 
 

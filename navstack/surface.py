@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -83,15 +84,19 @@ class SpeedSchedule:
 
     def _knots(self) -> list[tuple[float, float]]:
         """(t, speed) corners of the piecewise-linear profile, in time order."""
+        return list(self._knot_tuple)
+
+    @cached_property
+    def _knot_tuple(self) -> tuple[tuple[float, float], ...]:
         knots, speed = [], self.initial_speed_m_s
         for change in self.changes:
             knots += [(change.t_s, speed), (change.t_s + change.ramp_s, change.speed_m_s)]
             speed = change.speed_m_s
-        return knots
+        return tuple(knots)
 
     def speed_at(self, t_s: float) -> float:
         """Signed belt speed in m/s along the direction of travel at time t_s."""
-        knots = self._knots()
+        knots = self._knot_tuple
         if not knots or t_s < knots[0][0]:
             return self.initial_speed_m_s
         for (t0, v0), (t1, v1) in itertools.pairwise(knots):
@@ -159,11 +164,59 @@ class Belt:
         c_b = self.to_belt_frame(centers_w)
         d_b = rotate(np.asarray(directions_w, dtype=float), -self.frame_w.theta)
         half = 0.5 * length_m
-        lo_y, hi_y = _solve_interval(c_b[..., 1], d_b[..., 1], 0.0, self.width_m)
-        lo_x, hi_x = _solve_interval(c_b[..., 0], d_b[..., 0], self.start_m, self.end_m)
-        lo = np.maximum(np.maximum(lo_y, lo_x), -half)
-        hi = np.minimum(np.minimum(hi_y, hi_x), half)
-        return np.clip(hi - lo, 0.0, length_m) / length_m
+        # x_B and y_B at once: columns (x, y) against (start, end) and (0, width)
+        lo, hi = _solve_interval(c_b, d_b, self._low_xy, self._high_xy)
+        lo = np.maximum(np.maximum(lo[..., 1], lo[..., 0]), -half)
+        hi = np.minimum(np.minimum(hi[..., 1], hi[..., 0]), half)
+        return np.minimum(np.maximum(hi - lo, 0.0), length_m) / length_m
+
+    def fraction_of_segment_on(self, center_w: Sequence[float], direction_w: Sequence[float],
+                               length_m: float) -> float:
+        """:meth:`fraction_of_segments_on` of one segment in plain floats (for inner loops)."""
+        origin_x, origin_y, c, s = self._frame_floats        # rotation by -theta into B
+        x, y = center_w[0] - origin_x, center_w[1] - origin_y
+        dx, dy = direction_w
+        x_b, y_b, dx_b, dy_b = c * x - s * y, s * x + c * y, c * dx - s * dy, s * dx + c * dy
+        half = 0.5 * length_m
+        # most patches lie well inside or well outside the belt: 1 or 0 without the intervals
+        reach_x, reach_y = half * abs(dx_b) + 1e-9, half * abs(dy_b) + 1e-9
+        if (reach_y < y_b < self.width_m - reach_y
+                and self.start_m + reach_x < x_b < self.end_m - reach_x):
+            return 1.0
+        if (y_b < -reach_y or y_b > self.width_m + reach_y
+                or x_b < self.start_m - reach_x or x_b > self.end_m + reach_x):
+            return 0.0
+        lo_y, hi_y = _solve_interval_1d(y_b, dy_b, 0.0, self.width_m)
+        lo_x, hi_x = _solve_interval_1d(x_b, dx_b, self.start_m, self.end_m)
+        lo = max(lo_y, lo_x, -half)
+        hi = min(hi_y, hi_x, half)
+        return min(max(hi - lo, 0.0), length_m) / length_m
+
+    def contains_point(self, x_w: float, y_w: float) -> bool:
+        """:meth:`contains` of one point in plain floats."""
+        c, s = self._cos_sin
+        dx, dy = x_w - self.frame_w.x, y_w - self.frame_w.y
+        x, y = c * dx + s * dy, c * dy - s * dx
+        return 0.0 <= y <= self.width_m and self.start_m <= x <= self.end_m
+
+    @cached_property
+    def _cos_sin(self) -> tuple[float, float]:
+        """direction_w as floats: (cos theta, sin theta) of B in W."""
+        return float(self.direction_w[0]), float(self.direction_w[1])
+
+    @cached_property
+    def _frame_floats(self) -> tuple[float, float, float, float]:
+        """x, y of B in W, and (cos, sin) of -theta: the rotation of ``to_belt_frame``."""
+        f = self.frame_w
+        return f.x, f.y, math.cos(-f.theta), math.sin(-f.theta)
+
+    @cached_property
+    def _low_xy(self) -> FloatArray:
+        return np.array([self.start_m, 0.0])
+
+    @cached_property
+    def _high_xy(self) -> FloatArray:
+        return np.array([self.end_m, self.width_m])
 
     def velocity_w(self, t_s: float) -> FloatArray:
         """Velocity of the belt surface in W, m/s."""
@@ -176,16 +229,24 @@ class Belt:
         return alpha, beta
 
 
-def _solve_interval(a0: FloatArray, da: FloatArray, low: float,
-                    high: float) -> tuple[FloatArray, FloatArray]:
+def _solve_interval(a0: FloatArray, da: FloatArray, low: ArrayLike,
+                    high: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """The interval of s with ``low <= a0 + s da <= high`` (empty: lo > hi; all: +-inf)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         s1, s2 = (low - a0) / da, (high - a0) / da
     moving = np.abs(da) > 1e-12
     inside = (a0 >= low) & (a0 <= high)
-    lo = np.where(moving, np.minimum(s1, s2), np.where(inside, -np.inf, np.inf))
-    hi = np.where(moving, np.maximum(s1, s2), np.where(inside, np.inf, -np.inf))
-    return lo, hi
+    unbounded = np.where(inside, np.inf, -np.inf)      # hi of a still coordinate; lo = -hi
+    return (np.where(moving, np.minimum(s1, s2), -unbounded),
+            np.where(moving, np.maximum(s1, s2), unbounded))
+
+
+def _solve_interval_1d(a0: float, da: float, low: float, high: float) -> tuple[float, float]:
+    """:func:`_solve_interval` of one coordinate in plain floats."""
+    if abs(da) > 1e-12:
+        s1, s2 = (low - a0) / da, (high - a0) / da
+        return (s1, s2) if s1 <= s2 else (s2, s1)
+    return (-math.inf, math.inf) if low <= a0 <= high else (math.inf, -math.inf)
 
 
 @dataclass(frozen=True)
@@ -234,3 +295,40 @@ class Surface:
             fraction = belt.fraction_of_segments_on(centers, directions_w, length_m)
             velocity += fraction[..., None] * belt.velocity_w(t_s)
         return velocity
+
+    def mean_velocities_along(self, centers_w: Sequence[Sequence[float]],
+                              directions_w: Sequence[Sequence[float]], length_m: float,
+                              t_s: float) -> list[tuple[float, float]]:
+        """:meth:`mean_velocity_along` of a few segments in plain floats, (x, y) per segment.
+
+        For inner loops over a handful of points (four tyres, every physics substep), where
+        numpy's cost per call outweighs the arithmetic.
+        """
+        if length_m <= 0.0:
+            return self.velocities_at(centers_w, t_s)
+        belts = self._belt_velocities(t_s)
+        velocities = []
+        for center, direction in zip(centers_w, directions_w, strict=True):
+            vx = vy = 0.0
+            for belt, belt_vx, belt_vy in belts:
+                fraction = belt.fraction_of_segment_on(center, direction, length_m)
+                vx += fraction * belt_vx
+                vy += fraction * belt_vy
+            velocities.append((vx, vy))
+        return velocities
+
+    def velocities_at(self, points_w: Sequence[Sequence[float]],
+                      t_s: float) -> list[tuple[float, float]]:
+        """:meth:`velocity_at` of a few points in plain floats, (x, y) per point."""
+        belts = self._belt_velocities(t_s)
+        return [next(((vx, vy) for belt, vx, vy in belts if belt.contains_point(x, y)),
+                     (0.0, 0.0))
+                for x, y in points_w]
+
+    def _belt_velocities(self, t_s: float) -> list[tuple[Belt, float, float]]:
+        """Each belt with its surface velocity in W (``Belt.velocity_w``) as floats."""
+        velocities = []
+        for belt in self.belts:
+            speed = belt.speed.speed_at(t_s)
+            velocities.append((belt, speed * belt._cos_sin[0], speed * belt._cos_sin[1]))
+        return velocities

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, wrap_angle
+from navstack.geometry import FloatArray, wrap_angle, wrap_scalar
 from navstack.kinematics import WheelStates
 
 
@@ -48,15 +48,30 @@ class WheelActuators:
 
     def step(self, steer_rate_cmd: FloatArray, drive_rate_cmd: FloatArray, dt_s: float) -> None:
         c = self.config
-        rate_cmd = np.clip(steer_rate_cmd, -self.max_steer_rate_rad_s, self.max_steer_rate_rad_s)
-        self.steer_rate_rad_s = first_order_step(self.steer_rate_rad_s, rate_cmd,
-                                                 c.steer_time_constant_s, dt_s)
-        self.steer_rad = wrap_angle(self.steer_rad + self.steer_rate_rad_s * dt_s)
-        lagged = first_order_step(self.drive_rate_rad_s, np.asarray(drive_rate_cmd, dtype=float),
-                                  c.drive_time_constant_s, dt_s)
+        max_rate = self.max_steer_rate_rad_s
+        steer_gain = 1.0 - math.exp(-dt_s / c.steer_time_constant_s)   # first_order_step
+        drive_gain = 1.0 - math.exp(-dt_s / c.drive_time_constant_s)
         max_change = c.max_drive_accel_rad_s2 * dt_s
-        self.drive_rate_rad_s = self.drive_rate_rad_s + np.clip(
-            lagged - self.drive_rate_rad_s, -max_change, max_change)
+        steer, rate, drive = [], [], []
+        for psi, psi_dot, theta_dot, rate_cmd, drive_cmd in zip(
+                self.steer_rad.tolist(), self.steer_rate_rad_s.tolist(),
+                self.drive_rate_rad_s.tolist(), self._per_wheel(steer_rate_cmd),
+                self._per_wheel(drive_rate_cmd), strict=True):
+            rate_cmd = min(max(rate_cmd, -max_rate), max_rate)
+            psi_dot = psi_dot + (rate_cmd - psi_dot) * steer_gain
+            rate.append(psi_dot)
+            steer.append(wrap_scalar(psi + psi_dot * dt_s))
+            lagged = theta_dot + (drive_cmd - theta_dot) * drive_gain
+            drive.append(theta_dot + min(max(lagged - theta_dot, -max_change), max_change))
+        self.steer_rate_rad_s = np.array(rate)
+        self.steer_rad = np.array(steer)
+        self.drive_rate_rad_s = np.array(drive)
+
+    def _per_wheel(self, command: FloatArray) -> list[float]:
+        """A command (one per wheel, or one for all) as floats, one per wheel."""
+        values = np.asarray(command, dtype=float)
+        shape = self.steer_rad.shape
+        return (values if values.shape == shape else np.broadcast_to(values, shape)).tolist()
 
     def measure(self, rng: np.random.Generator) -> WheelStates:
         """Encoder readings: noisy, the steering angle quantised."""

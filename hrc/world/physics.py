@@ -17,7 +17,7 @@ import numpy as np
 import pymunk
 
 from hrc.world.actuators import ActuatorConfig, WheelActuators
-from hrc.world.tyres import TyreConfig, tyre_forces
+from hrc.world.tyres import TyreConfig, tyre_force
 from navstack.config import StrictConfig, param
 from navstack.geometry import FloatArray, Pose2D, Twist2D, rotation
 from navstack.kinematics import WheelStates
@@ -33,9 +33,6 @@ class WorldConfig(StrictConfig):
     gravity_m_s2: float = param(9.81, gt=0.0, unit="m/s^2")
     tyres: TyreConfig = TyreConfig()
     actuators: ActuatorConfig = ActuatorConfig()
-
-
-_PERP = np.array([[0.0, 1.0], [-1.0, 0.0]])  # row vector r -> (-r_y, r_x): omega x r / omega
 
 
 def box_inertia_kg_m2(mass_kg: float, length_m: float, width_m: float) -> float:
@@ -58,7 +55,7 @@ class MovingFloorWorld:
         steer = np.zeros(wheels) if initial_steer_rad is None else initial_steer_rad
         self.actuators = WheelActuators(config.actuators, geometry.max_steer_rate_rad_s,
                                         steer, np.zeros(wheels))
-        self._normal_load_n = np.full(wheels, config.robot_mass_kg * config.gravity_m_s2 / wheels)
+        self._normal_load_n = config.robot_mass_kg * config.gravity_m_s2 / wheels  # each wheel
         self.space = pymunk.Space()
         inertia = box_inertia_kg_m2(config.robot_mass_kg, geometry.footprint_length_m,
                                     geometry.footprint_width_m)
@@ -91,35 +88,46 @@ class MovingFloorWorld:
     def measure_wheels(self) -> WheelStates:
         return self.actuators.measure(self.rng)
 
-    def _slip_w(self, t_s: float) -> tuple[FloatArray, FloatArray]:
-        """(contact points, slip velocity) of each wheel in W."""
+    def _slip_w(self, t_s: float) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
+        """(contact points, slip velocity) of each wheel in W, as (x, y) floats.
+
+        Four wheels: plain floats, numpy only for the rotation of the arms (so it rounds as
+        ``rotate`` does); omega x r = omega (-r_y, r_x).
+        """
         body = self.body
         theta = body.angle
-        arms_w = self._wheel_xy @ rotation(theta).T
-        points = arms_w + body.position
-        v_body = np.asarray(body.velocity) + body.angular_velocity * (arms_w @ _PERP)
-        heading_w = self.actuators.steer_rad + theta
-        roll_dir = np.empty_like(arms_w)
-        roll_dir[:, 0], roll_dir[:, 1] = np.cos(heading_w), np.sin(heading_w)
-        roll_speed = self.actuators.drive_rate_rad_s * self.geometry.wheel_radius_m
-        v_roll = roll_dir * roll_speed[:, None]
-        tyre = self.config.tyres
-        v_floor = self.surface.mean_velocity_along(points, roll_dir, tyre.contact_patch_length_m,
-                                                   t_s)
-        return points, v_body - v_floor - v_roll
+        x, y = body.position
+        vx, vy = body.velocity
+        omega = body.angular_velocity
+        arms_w = (self._wheel_xy @ rotation(theta).T).tolist()
+        radius = self.geometry.wheel_radius_m
+        points, roll_dirs, roll_speeds = [], [], []
+        for (ax, ay), steer, rate in zip(arms_w, self.actuators.steer_rad.tolist(),
+                                         self.actuators.drive_rate_rad_s.tolist(), strict=True):
+            points.append((ax + x, ay + y))
+            heading_w = steer + theta
+            roll_dirs.append((math.cos(heading_w), math.sin(heading_w)))
+            roll_speeds.append(rate * radius)
+        v_floor = self.surface.mean_velocities_along(
+            points, roll_dirs, self.config.tyres.contact_patch_length_m, t_s)
+        slip = [(vx + omega * -ay - fx - ux * roll, vy + omega * ax - fy - uy * roll)
+                for (ax, ay), (fx, fy), (ux, uy), roll
+                in zip(arms_w, v_floor, roll_dirs, roll_speeds, strict=True)]
+        return points, slip
 
     def step(self, steer_rate_cmd_rad_s: FloatArray, drive_rate_cmd_rad_s: FloatArray) -> None:
         """Advance by dt with the motor commands held; update the mean wheel forces."""
         c = self.config
         sub_dt = c.dt_s / c.substeps
-        force_sum = np.zeros_like(self.wheel_forces_w)
+        force_sum = [[0.0, 0.0] for _ in self._wheel_xy]
         for k in range(c.substeps):
             self.actuators.step(steer_rate_cmd_rad_s, drive_rate_cmd_rad_s, sub_dt)
             points, slip = self._slip_w(self.t_s + k * sub_dt)
-            forces = tyre_forces(slip, self._normal_load_n, c.tyres)
-            for point, force in zip(points, forces, strict=True):
-                self.body.apply_force_at_world_point(tuple(force), tuple(point))
+            for point, (sx, sy), total in zip(points, slip, force_sum, strict=True):
+                force = tyre_force(sx, sy, self._normal_load_n, c.tyres)
+                self.body.apply_force_at_world_point(force, point)
+                total[0] += force[0]
+                total[1] += force[1]
             self.space.step(sub_dt)
-            force_sum += forces
-        self.wheel_forces_w = force_sum / c.substeps
+        self.wheel_forces_w = np.array(force_sum).reshape(-1, 2) / c.substeps
         self.t_s += c.dt_s

@@ -19,6 +19,7 @@ saturates at the friction limit (a regularised Coulomb law)::
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,3 +43,16 @@ def tyre_forces(slip_w: FloatArray, normal_load_n: FloatArray, config: TyreConfi
     limit = config.friction_coefficient * np.asarray(normal_load_n, dtype=float)
     scale = np.where(magnitude > limit, limit / np.maximum(magnitude, 1e-12), 1.0)
     return force * scale[:, None]
+
+
+def tyre_force(slip_x: float, slip_y: float, normal_load_n: float,
+               config: TyreConfig) -> tuple[float, float]:
+    """:func:`tyre_forces` of one wheel in plain floats (the world's substeps): (F_x, F_y)."""
+    fx = -config.slip_stiffness_n_s_m * slip_x
+    fy = -config.slip_stiffness_n_s_m * slip_y
+    magnitude = math.sqrt(fx * fx + fy * fy)
+    limit = config.friction_coefficient * normal_load_n
+    if magnitude > limit:
+        scale = limit / max(magnitude, 1e-12)
+        return fx * scale, fy * scale
+    return fx, fy
