@@ -16,6 +16,7 @@ $(STAMP): pyproject.toml
 
 run: $(STAMP)
 	$(BIN)/hrc experiment summary --out $(OUT)
+	$(BIN)/hrc factory --iterations 15 --goal-b-every 15 --out $(OUT)/factory
 
 test: $(STAMP)
 	$(BIN)/ruff check .
@@ -27,6 +28,8 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/planning.py
+	$(BIN)/python benchmarks/factory.py
 
 clean:
 	rm -rf $(VENV) $(OUT)

@@ -192,6 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
     summary.add_argument("--json", action="store_true", help="print exactly one JSON object")
     summary.set_defaults(run=_run_summary, render=_render_summary)
 
+    _add_factory(commands)
+
     config = commands.add_parser("config", help="robot and world configuration")
     config_commands = config.add_subparsers(dest="config_command", required=True,
                                             parser_class=_Parser)
@@ -204,6 +206,88 @@ def build_parser() -> argparse.ArgumentParser:
                       help="start from this file instead of the defaults")
     show.set_defaults(run=_run_config_show, render=str)
     return parser
+
+
+def _add_factory(commands: Any) -> None:
+    factory = commands.add_parser(
+        "factory", help="the paper's factory evaluation: a task for every car (Figs. 8, 9)",
+        description="Each car that comes to the workstation (every ~76 s; ~165 s at the "
+                    "station) gets one iteration: Start -> Goal-A beside the moving car -> "
+                    "task (station keeping) -> [Goal-B on the far side] -> Start, with the "
+                    "belt at ~78.9 mm/s (sd 1.7) and random stops, and a worker walking round "
+                    "the car. The robot uses only its own sensing, EKF, A*/OMPL, Elastic Band "
+                    "and executive. Writes iterations.csv (one row per iteration, as each "
+                    "ends), factory.json, factory.npz and the figures fig8a_trajectory.png, "
+                    "fig8b_velocity.png and fig9_goal_b.png to --out; a finished run with the "
+                    "same settings and code is loaded, not recomputed.")
+    factory.add_argument("--iterations", type=_count("iterations", 1, 500), default=15,
+                         metavar="N", help="cars to serve (default 15)")
+    factory.add_argument("--goal-b-every", type=_count("goal-b-every", 0, 500), default=15,
+                         metavar="K", help="every K-th iteration also goes round the car to "
+                                           "Goal-B; 0 never (default 15)")
+    factory.add_argument("--seed", type=_count("seed", 0, 2**31 - 1), default=0, metavar="S",
+                         help="seed of the belt, the sensors and the worker (default 0)")
+    factory.add_argument("--global-planner", choices=("astar", "ompl"), default=None,
+                         help="global planner by name (default: the factory config's, astar)")
+    factory.add_argument("--belt-stop", type=_stop, action="append", default=[],
+                         metavar="AT_S:FOR_S", help="a scripted belt stop at AT_S s lasting "
+                                                    "FOR_S s (repeatable), besides random ones")
+    factory.add_argument("--no-worker", action="store_true", help="no worker in the station")
+    factory.add_argument("--factory-config", type=Path, default=None, metavar="FILE.toml",
+                         help="navigation, executive, worker and belt settings (see "
+                              "hrc/experiments/factory.py, FactoryConfig)")
+    factory.add_argument("--out", type=Path, default=Path("results/factory"), metavar="DIR",
+                         help="output folder (default results/factory)")
+    factory.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
+                         help="robot, sensor and world configuration")
+    factory.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    factory.set_defaults(run=_run_factory, render=_render_factory)
+
+
+def _count(name: str, low: int, high: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected {low}..{high}, got {value}")
+        return value
+    parse.__name__ = name
+    return parse
+
+
+def _stop(text: str) -> tuple[float, float]:
+    at, _, duration = text.partition(":")
+    parse = _number("time", "s", low=0)
+    return parse(at), parse(duration or "nan")
+
+
+def _run_factory(args: argparse.Namespace) -> dict[str, Any]:
+    from hrc.experiments.factory import (
+        FactoryConfig,
+        FactorySpec,
+        run_factory,
+        with_global_planner,
+    )
+
+    spec = FactorySpec(iterations=args.iterations, goal_b_every=args.goal_b_every,
+                       seed=args.seed, worker=not args.no_worker,
+                       scripted_stops=tuple(args.belt_stop))
+    factory = FactoryConfig() if args.factory_config is None else \
+        load_toml(FactoryConfig, args.factory_config)
+    if args.global_planner is not None:
+        factory = with_global_planner(factory, args.global_planner)
+    result = run_factory(spec, _load_config(args.config), factory, args.out, sys.stderr)
+    if not result["stored"]:
+        _plots().plot_factory(result, args.out)
+    return result["metrics"]
+
+
+def _render_factory(metrics: dict[str, Any]) -> str:
+    from hrc.experiments.factory import render_factory
+
+    return render_factory(metrics)
 
 
 def _load_config(path: Path | None) -> SimulationConfig:

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
+from dataclasses import asdict
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -37,3 +40,25 @@ def atomic_write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **arrays)
     atomic_write_bytes(path, buffer.getvalue())
+
+
+@cache
+def code_digest() -> str:
+    """Digest of the simulator's and the robot software's source: new code, new results."""
+    import hrc
+    import navstack
+
+    digest = hashlib.sha256()
+    for package in (hrc, navstack):
+        root = Path(package.__file__).parent
+        for path in sorted(root.rglob("*.py")):
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def fingerprint(*parts: Any) -> str:
+    """What a stored result must match to be reused: its spec and configs (dataclasses) and
+    the code."""
+    text = json.dumps({"parts": [asdict(p) for p in parts], "code": code_digest()},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]

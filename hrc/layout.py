@@ -183,6 +183,15 @@ class Layout:
         car_sides = [np.stack([c, np.roll(c, -1, axis=0)], axis=1) for c in cars]
         return np.concatenate([self._static_segments_w, *car_sides]).reshape(-1, 2, 2)
 
+    def obstacle_circles_w(self) -> FloatArray:
+        """No people in a bare layout (see :mod:`hrc.experiments.factory` for a worker)."""
+        return np.zeros((0, 3))
+
+    def with_speed(self, schedule: SpeedSchedule) -> Layout:
+        """This layout with the belt (and so the cars) running on ``schedule``."""
+        belt = dataclasses.replace(self.belt, speed=schedule)
+        return dataclasses.replace(self, belt=belt, cars=dataclasses.replace(self.cars, belt=belt))
+
     @cached_property
     def _static_segments_w(self) -> FloatArray:
         segments = self.static_features_w().segments
@@ -220,7 +229,11 @@ class Layout:
         for box in self.boxes:
             if _convex_overlap(poly, box.corners_w):
                 return f"{box.kind} '{box.name}'"
+        reach = 0.5 * math.hypot(self.cars.car_length_m, self.cars.car_width_m) + \
+            float(np.max(np.hypot(*(poly - pose_w.position).T)))
         for i in self.cars_on_belt(p_b_m):
+            if self.cars.car_pose_w(i, p_b_m).distance_to(pose_w) > reach:
+                continue            # too far apart to touch
             if _convex_overlap(poly, self.car_corners_w(i, p_b_m)):
                 return f"car {i} (at p_b = {p_b_m:g} m)"
         return None

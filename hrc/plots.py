@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from hrc.experiments.closed_loop import points_in_world
 from hrc.experiments.crossing import path_deviation_m
 from navstack.robot import WHEEL_NAMES
 
@@ -197,4 +198,97 @@ def plot_localization(run: dict, path: str | Path) -> None:
                     f"{m['nees_band_95'][0]:.2f}-{m['nees_band_95'][1]:.2f}, 4 dof)",
                     fontsize=9)
     ax_pb.legend(fontsize=8)
+    _save(fig, path)
+
+
+PHASE_COLOURS = {"wait": "0.6", "to_a": "tab:blue", "task_a": "tab:green", "to_b": "tab:purple",
+                 "task_b": "tab:olive", "to_start": "tab:red"}
+
+
+def plot_factory(result: dict, out: str | Path) -> None:
+    """Fig. 8a (first iteration) and Fig. 9 (first Goal-B iteration) top-down, Fig. 8b
+    (commanded vs measured velocity of the first iteration)."""
+    out = Path(out)
+    run, arrays = result["run"], result["arrays"]
+    iterations = [it for it in run.executive.iterations if it.returned_s is not None]
+    if not iterations:
+        return
+    plot_factory_trajectory(run, arrays, iterations[0], out / "fig8a_trajectory.png")
+    plot_factory_velocity(arrays, iterations[0], out / "fig8b_velocity.png")
+    goal_b = [it for it in iterations if it.goal_b]
+    if goal_b:
+        plot_factory_trajectory(run, arrays, goal_b[0], out / "fig9_goal_b.png")
+
+
+def _iteration_span(arrays: dict, iteration) -> np.ndarray:
+    t = arrays["t_s"]
+    return (t >= iteration.depart_s) & (t <= iteration.returned_s)
+
+
+def plot_factory_trajectory(run, arrays: dict, iteration, path: str | Path) -> None:
+    """Top-down: belt, static map, the car and the robot's footprint at the iteration's
+    events, the robot's path coloured by phase, the worker's path."""
+    from navstack.executive import PHASES
+
+    layout = run.layout
+    fig, ax = plt.subplots(figsize=(9, 7))
+    belt = layout.belt_polygon_w()
+    ax.fill(belt[:, 0], belt[:, 1], color="tab:orange", alpha=0.12, label="belt")
+    for wall in layout.walls:
+        ax.plot(*wall.points.T, color="k", lw=3)
+    for box in layout.boxes:
+        ax.fill(*box.corners_w.T, color="0.5", alpha=0.6)
+    span = _iteration_span(arrays, iteration)
+    poses = arrays["pose"][span]
+    t = arrays["t_s"][span]
+    control_t = arrays["factory_t_s"]
+    phase = arrays["factory_phase"][np.searchsorted(control_t, t).clip(0, len(control_t) - 1)]
+    for k, name in enumerate(PHASES):
+        mine = phase == k
+        if mine.any():
+            ax.plot(poses[mine, 0], poses[mine, 1], ".", ms=1.5, color=PHASE_COLOURS[name],
+                    label=name)
+    stamps = [iteration.depart_s, *(ts for ts, _ in iteration.events[1:]), iteration.returned_s]
+    footprint = run.loop.config.geometry.footprint_r
+    stamps = sorted(set(stamps))
+    for k, ts in enumerate(stamps):
+        i = min(np.searchsorted(arrays["t_s"], ts), len(arrays["t_s"]) - 1)
+        p_b = layout.belt.speed.distance_at(ts)
+        car = layout.car_corners_w(iteration.car, p_b)
+        fade = 0.3 + 0.6 * k / max(1, len(stamps) - 1)
+        ax.fill(car[:, 0], car[:, 1], fill=False, ec="tab:brown", alpha=fade)
+        robot = points_in_world(arrays["pose"][i][None], footprint)[0]
+        ax.fill(robot[:, 0], robot[:, 1], fill=False, ec="k", lw=0.8)
+        ax.annotate(f"{ts - iteration.depart_s:.0f} s", robot.mean(axis=0), fontsize=7)
+    check_t = arrays["factory_check_t_s"]
+    worker = arrays["factory_worker_xy_w"][(check_t >= iteration.depart_s)
+                                           & (check_t <= iteration.returned_s)]
+    if np.isfinite(worker).any():
+        ax.plot(worker[:, 0], worker[:, 1], color="tab:pink", lw=0.8, label="worker")
+    ax.set_aspect("equal")
+    ax.set_xlim(-7, 7)
+    ax.set_ylim(-5.5, 5.5)
+    ax.set_xlabel("x_W (m)")
+    ax.set_ylabel("y_W (m)")
+    kind = "with Goal-B" if iteration.goal_b else "Goal-A"
+    ax.set_title(f"Iteration {iteration.number} ({kind}), car {iteration.car}: footprints at "
+                 "the events (s after leaving Start)")
+    ax.legend(loc="upper right", fontsize=7, markerscale=6)
+    _save(fig, path)
+
+
+def plot_factory_velocity(arrays: dict, iteration, path: str | Path) -> None:
+    """Commanded and measured velocity in W over one iteration (Fig. 8b)."""
+    t = arrays["factory_t_s"]
+    span = (t >= iteration.depart_s) & (t <= iteration.returned_s)
+    tau = t[span] - iteration.depart_s
+    command, measured = arrays["factory_command_w"][span], arrays["factory_measured_w"][span]
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for k, (ax, axis) in enumerate(zip(axes, ("x", "y"), strict=True)):
+        ax.plot(tau, command[:, k], label="commanded", lw=1)
+        ax.plot(tau, measured[:, k], label="measured (ground truth)", lw=1, alpha=0.8)
+        ax.set_ylabel(f"v_{axis}^W (m/s)")
+        _shade(ax, tau, arrays["factory_holding"][span] > 0, "holding")
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel(f"time since leaving Start (s), iteration {iteration.number}")
     _save(fig, path)

@@ -24,6 +24,15 @@ def wrap_angle(angle: ArrayLike) -> FloatArray | float:
     return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 
 
+def wrap_scalar(angle: float) -> float:
+    """:func:`wrap_angle` of one angle, without numpy (for inner loops): the same float.
+
+    Python's float ``%`` and ``np.mod`` are the same operation (fmod, then shifted to the sign
+    of the divisor), so both formulas round identically.
+    """
+    return float(math.pi - (math.pi - angle) % (2.0 * math.pi))
+
+
 def rotation(theta: float) -> FloatArray:
     """2x2 rotation matrix of angle theta (rad)."""
     c, s = math.cos(theta), math.sin(theta)
@@ -113,3 +122,14 @@ def clip_polygon_halfplane(vertices: ArrayLike, normal: ArrayLike, offset: float
             s = side[i] / (side[i] - side[j])
             kept.append(v[i] + s * (v[j] - v[i]))
     return np.array(kept).reshape(-1, 2)
+
+
+def point_polygon_distance_m(polygon: ArrayLike, point: ArrayLike) -> float:
+    """Distance from a point to a convex polygon (vertices counter-clockwise), 0 inside it."""
+    poly = np.asarray(polygon, float)
+    p = np.asarray(point, float)
+    a, ab = poly, np.roll(poly, -1, axis=0) - poly
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+    distance = float(np.min(np.hypot(*(a + t[:, None] * ab - p).T)))
+    inside = (ab[:, 0] * (p[1] - a[:, 1]) - ab[:, 1] * (p[0] - a[:, 0]) >= 0.0).all()
+    return 0.0 if bool(inside) else distance

@@ -125,14 +125,20 @@ class PoseTracker:
 
     def twist_command(self, t_s: float, pose_w: Pose2D) -> Twist2D:
         desired, feedforward_w = self.reference.sample(t_s)
-        c = self.config
-        v_w = feedforward_w.linear + c.position_gain_1_s * (desired.position - pose_w.position)
-        speed = float(np.linalg.norm(v_w))
-        if speed > c.max_speed_m_s:
-            v_w *= c.max_speed_m_s / speed
-        omega = feedforward_w.omega + c.heading_gain_1_s * wrap_angle(desired.theta - pose_w.theta)
-        omega = float(np.clip(omega, -c.max_yaw_rate_rad_s, c.max_yaw_rate_rad_s))
-        return Twist2D(float(v_w[0]), float(v_w[1]), omega).rotated(-pose_w.theta)
+        return track(desired, feedforward_w, pose_w, self.config)
+
+
+def track(desired_w: Pose2D, feedforward_w: Twist2D, pose_w: Pose2D,
+          config: TrackerConfig) -> Twist2D:
+    """The tracking law above: body twist in R that takes ``pose_w`` to ``desired_w``."""
+    c = config
+    v_w = feedforward_w.linear + c.position_gain_1_s * (desired_w.position - pose_w.position)
+    speed = float(np.linalg.norm(v_w))
+    if speed > c.max_speed_m_s:
+        v_w *= c.max_speed_m_s / speed
+    omega = feedforward_w.omega + c.heading_gain_1_s * wrap_angle(desired_w.theta - pose_w.theta)
+    omega = float(np.clip(omega, -c.max_yaw_rate_rad_s, c.max_yaw_rate_rad_s))
+    return Twist2D(float(v_w[0]), float(v_w[1]), omega).rotated(-pose_w.theta)
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ Everything is logged at every world step for metrics and figures.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -33,7 +34,7 @@ from hrc.world.sensors import SensorsConfig
 from navstack.config import StrictConfig, param
 from navstack.controller import ControllerConfig, SwerveController
 from navstack.features import FeatureConfig
-from navstack.geometry import FloatArray, Pose2D
+from navstack.geometry import FloatArray, Pose2D, Twist2D
 from navstack.localization import EkfConfig
 from navstack.robot import ROB_AT_WORK_3, SwerveGeometry
 from navstack.sensing.belt_perception import BeltPerceptionConfig
@@ -149,44 +150,72 @@ def make_localizer(name: str, config: SimulationConfig, environment: Environment
     raise ValueError(f"localization: expected one of {LOCALIZATIONS}, got {name!r}")
 
 
+class ClosedLoop:
+    """The robot software and the world, stepped together; a commander chooses the twist.
+
+    ``environment`` is what the laser scanners see (default: a plain hall around the belt).
+    """
+
+    def __init__(self, surface: Surface, initial_pose_w: Pose2D, config: SimulationConfig,
+                 spec: RunSpec, initial_steer_rad: FloatArray | None = None,
+                 environment: Environment | None = None) -> None:
+        self.config = config = spec.configure(config)
+        self.surface = surface
+        world_rng, sensor_rng, laser_rng = np.random.default_rng(spec.seed).spawn(3)
+        self.world = MovingFloorWorld(config.world, config.geometry, surface, initial_pose_w,
+                                      world_rng, initial_steer_rad)
+        self.floor = make_floor_model(spec.resolved_sensing, surface, config.sensors,
+                                      config.perception, spec.map_error_m, sensor_rng)
+        self.localizer = make_localizer(spec.resolved_localization, config,
+                                        environment or plain_hall(surface.belts[0]),
+                                        initial_pose_w, laser_rng)
+        self.controller = SwerveController(config.geometry, config.controller, surface)
+        self.controller.reset(self.world.measure_wheels())
+        self.control_period_s = 1.0 / config.control_rate_hz
+        self.estimate = initial_pose_w
+        self.log = RunLog()
+        self._next_control_s = 0.0
+        self._commands = None
+
+    def run(self, duration_s: float, commander: Commander,
+            stop: Callable[[], bool] | None = None) -> None:
+        """Step for ``duration_s`` (or until ``stop()`` turns true after a control cycle)."""
+        world = self.world
+        for _ in range(round(duration_s / self.config.world.dt_s)):
+            if world.t_s + 1e-9 >= self._next_control_s:
+                self._control(world.t_s, commander)
+                if stop is not None and stop():
+                    return
+            assert self._commands is not None
+            world.step(self._commands.steer_rate_rad_s, self._commands.drive_rate_rad_s)
+            self.log.record(world, self.estimate, self._commands.drive_rate_rad_s)
+
+    def _control(self, t: float, commander: Commander) -> None:
+        world, controller = self.world, self.controller
+        wheels = world.measure_wheels()
+        # the floor model sees the last pose and velocity estimates
+        controller.surface = self.floor.update(t, world, self.estimate,
+                                               self.localizer.velocity_w(world))
+        self.estimate = self.localizer.update(t, world, wheels, controller.surface,
+                                              self.floor.belt_speed(t))
+        twist_r = commander(t, self.estimate)
+        self._commands = controller.command(t, self.estimate, twist_r, wheels,
+                                            self.control_period_s)
+        self._next_control_s += self.control_period_s
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {**self.log.arrays(self.config.geometry, self.surface), **self.floor.arrays(),
+                **self.localizer.arrays()}
+
+
+Commander = Callable[[float, Pose2D], Twist2D]   # (t s, pose estimate in W) -> body twist in R
+
+
 def simulate(reference: Reference, surface: Surface, initial_pose_w: Pose2D,
              duration_s: float, config: SimulationConfig, spec: RunSpec,
              initial_steer_rad: FloatArray | None = None,
              environment: Environment | None = None) -> dict[str, np.ndarray]:
-    """Run the closed loop for ``duration_s`` and return the log as arrays.
-
-    ``environment`` is what the laser scanners see (default: a plain hall around the belt).
-    """
-    config = spec.configure(config)
-    world_rng, sensor_rng, laser_rng = np.random.default_rng(spec.seed).spawn(3)
-    world = MovingFloorWorld(config.world, config.geometry, surface, initial_pose_w, world_rng,
-                             initial_steer_rad)
-    floor = make_floor_model(spec.resolved_sensing, surface, config.sensors, config.perception,
-                             spec.map_error_m, sensor_rng)
-    localizer = make_localizer(spec.resolved_localization, config,
-                               environment or plain_hall(surface.belts[0]), initial_pose_w,
-                               laser_rng)
-    controller = SwerveController(config.geometry, config.controller, surface)
-    tracker = PoseTracker(reference, config.tracker)
-    controller.reset(world.measure_wheels())
-    control_period_s = 1.0 / config.control_rate_hz
-    steps = round(duration_s / config.world.dt_s)
-    log = RunLog()
-    next_control_s = 0.0
-    commands = None
-    estimate = initial_pose_w
-    for _ in range(steps):
-        t = world.t_s
-        if t + 1e-9 >= next_control_s:
-            wheels = world.measure_wheels()
-            # the floor model sees the last pose and velocity estimates
-            controller.surface = floor.update(t, world, estimate, localizer.velocity_w(world))
-            estimate = localizer.update(t, world, wheels, controller.surface,
-                                        floor.belt_speed(t))
-            twist_r = tracker.twist_command(t, estimate)
-            commands = controller.command(t, estimate, twist_r, wheels, control_period_s)
-            next_control_s += control_period_s
-        assert commands is not None
-        world.step(commands.steer_rate_rad_s, commands.drive_rate_rad_s)
-        log.record(world, estimate, commands.drive_rate_rad_s)
-    return {**log.arrays(config.geometry, surface), **floor.arrays(), **localizer.arrays()}
+    """Follow ``reference`` for ``duration_s`` and return the log as arrays."""
+    loop = ClosedLoop(surface, initial_pose_w, config, spec, initial_steer_rad, environment)
+    loop.run(duration_s, PoseTracker(reference, config.tracker).twist_command)
+    return loop.arrays()

@@ -22,6 +22,10 @@ class Environment(Protocol):
 
     def obstacle_segments_w(self, p_b_m: float) -> np.ndarray: ...
 
+    def obstacle_circles_w(self) -> np.ndarray:
+        """People as discs [x, y, radius] (M, 3) in W, m, now."""
+        ...
+
 
 def box_segments(cx: float, cy: float, half_x: float, half_y: float) -> tuple[Segment, ...]:
     corners = [(cx - half_x, cy - half_y), (cx + half_x, cy - half_y),
@@ -41,6 +45,9 @@ class PlainHall:
 
     def obstacle_segments_w(self, p_b_m: float) -> np.ndarray:
         return np.array([s.points for s in self.features.segments])
+
+    def obstacle_circles_w(self) -> np.ndarray:
+        return np.zeros((0, 3))
 
 
 def plain_hall(belt: Belt, half_length_m: float = 7.0, clearance_m: float = 3.5) -> PlainHall:

@@ -33,6 +33,10 @@ class FloorModel(Protocol):
         """(speed m/s, 1-sigma m/s) of the belt as the robot knows it."""
         ...
 
+    def belt_speed_fresh(self, t_s: float) -> bool:
+        """Whether that speed rests on a recent enough measurement."""
+        ...
+
     def arrays(self) -> dict[str, np.ndarray]: ...
 
 
@@ -48,6 +52,9 @@ class IdealFloor:
 
     def belt_speed(self, t_s: float) -> tuple[float, float]:
         return self.truth.belts[0].speed.speed_at(t_s), 0.0
+
+    def belt_speed_fresh(self, t_s: float) -> bool:
+        return True
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {}
@@ -85,6 +92,9 @@ class SensedFloor:
     def belt_speed(self, t_s: float) -> tuple[float, float]:
         estimate = self.perception.speed(t_s)
         return estimate.speed_m_s, estimate.sigma_m_s
+
+    def belt_speed_fresh(self, t_s: float) -> bool:
+        return self.perception.speed(t_s).fresh
 
     def _record_tick(self, t_s: float) -> None:
         speed = self.perception.speed(t_s)

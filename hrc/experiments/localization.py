@@ -10,7 +10,6 @@ its mean is compared with the two-sided 95 % chi-square band for that many sampl
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,8 +44,7 @@ def localization_layout(spec: LocalizationSpec) -> Layout:
     schedule = SpeedSchedule.stop_and_restart(spec.belt_speed_m_s, spec.belt_stop_at_s,
                                               spec.belt_restart_at_s,
                                               start_ramp_s=spec.belt_start_ramp_s)
-    belt = dataclasses.replace(layout.belt, speed=schedule)
-    return dataclasses.replace(layout, belt=belt, cars=dataclasses.replace(layout.cars, belt=belt))
+    return layout.with_speed(schedule)
 
 
 def localization_path(layout: Layout, spec: LocalizationSpec) -> WaypointPath:

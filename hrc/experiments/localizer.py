@@ -90,6 +90,7 @@ class EkfLocalizer:
         self._next_scan_s = 0.0
         self._last_t_s: float | None = None
         self._twist_r = Twist2D()
+        self._scan_points_w: np.ndarray | None = None
         self._log: defaultdict[str, list] = defaultdict(list)
 
     def _odometry_twist(self, wheels: WheelStates, surface: Surface, t_s: float):
@@ -113,11 +114,21 @@ class EkfLocalizer:
     def velocity_w(self, world: MovingFloorWorld) -> Twist2D:
         return self._twist_r.rotated(self.ekf.pose_w.theta)
 
+    def take_scan_points_w(self) -> np.ndarray | None:
+        """Laser returns (N, 2) in W (placed with the EKF's pose) of the sweeps fused since
+        the last call, or None if there was none."""
+        points, self._scan_points_w = self._scan_points_w, None
+        return points
+
     def _fuse_scans(self, t_s: float, true_pose_w: Pose2D, true_p_b_m: float) -> None:
         obstacles = self.environment.obstacle_segments_w(true_p_b_m)
         used = 0
-        for scan in self.laser.scan_all(true_pose_w, t_s, obstacles):
-            found = extract_features(scan, self.laser.mounts[scan.scanner], self.features)
+        points_r = []
+        for scan in self.laser.scan_all(true_pose_w, t_s, obstacles,
+                                        self.environment.obstacle_circles_w()):
+            mount = self.laser.mounts[scan.scanner]
+            points_r.append(scan.points_r(mount)[scan.valid])
+            found = extract_features(scan, mount, self.features)
             matched_lines = set()
             for k, line in enumerate(found.lines):
                 if self.ekf.update_line(line.alpha_rad, line.rho_m, line.cov,
@@ -129,6 +140,7 @@ class EkfLocalizer:
                 if not matched_lines & set(corner.lines) and \
                         self.ekf.update_corner(corner.point_r, corner.cov) is not None:
                     used += 1
+        self._scan_points_w = self.ekf.pose_w.transform(np.concatenate(points_r))
         self._log["scan_t_s"].append(t_s)
         self._log["scan_features_used"].append(used)
 

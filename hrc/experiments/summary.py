@@ -9,19 +9,15 @@ stored runs.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 import zipfile
 from dataclasses import asdict, dataclass
-from functools import cache
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TextIO
 
 import numpy as np
 
-import hrc
-import navstack
 from hrc.experiments.closed_loop import SimulationConfig
 from hrc.experiments.crossing import CrossingSpec, crossing_path, run_crossing
 from hrc.experiments.hold import HoldSpec, pose_with_overlap, run_hold
@@ -31,7 +27,7 @@ from hrc.experiments.localization import (
     run_localization,
 )
 from hrc.experiments.sensing import SensingSpec, run_sensing, sensing_setup
-from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz
+from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz, fingerprint
 
 HEADINGS_DEG = (0.0, 30.0, 45.0, 90.0, 135.0, 180.0)
 APPROACHES_DEG = (90.0, 60.0)
@@ -83,24 +79,6 @@ def planned_runs() -> list[PlannedRun]:
     return runs
 
 
-@cache
-def _code_digest() -> str:
-    """Digest of the simulator's and the robot software's source: new code, new results."""
-    digest = hashlib.sha256()
-    for package in (hrc, navstack):
-        root = Path(package.__file__).parent
-        for path in sorted(root.rglob("*.py")):
-            digest.update(path.read_bytes())
-    return digest.hexdigest()
-
-
-def _fingerprint(spec: Any, config: SimulationConfig) -> str:
-    """What a stored run must match to be reused: its spec, the config and the code."""
-    text = json.dumps({"spec": asdict(spec), "config": asdict(config), "code": _code_digest()},
-                      sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
 def _load_stored(folder: Path, run: PlannedRun, fingerprint: str) -> dict | None:
     meta, arrays = folder / f"{run.name}.json", folder / f"{run.name}.npz"
     if not (meta.exists() and arrays.exists()):
@@ -145,14 +123,14 @@ def run_all(out: Path, config: SimulationConfig, progress: TextIO | None) -> dic
     results: dict[str, dict] = {}
     plan = planned_runs()
     for k, run in enumerate(plan, 1):
-        fingerprint = _fingerprint(run.spec, config)
-        result = _load_stored(folder, run, fingerprint)
+        stamp = fingerprint(run.spec, config)
+        result = _load_stored(folder, run, stamp)
         started = time.perf_counter()
         if result is None:
             result = _execute(run, config)
             atomic_write_npz(folder / f"{run.name}.npz", result["log"])
             atomic_write_json(folder / f"{run.name}.json", {
-                "name": run.name, "fingerprint": fingerprint, "spec": asdict(run.spec),
+                "name": run.name, "fingerprint": stamp, "spec": asdict(run.spec),
                 "metrics": result["metrics"]})
             status = f"{time.perf_counter() - started:.1f} s"
         else:

@@ -9,8 +9,19 @@ distance d from the nearest obstacle (the ROS costmap_2d inflation law)::
             = 0                                                  d > r_inflation
 
 Distances come from an exact Euclidean distance transform (scipy.ndimage). Obstacles are
-line segments (walls, fixtures, cars) rasterised at the cell size, or points (laser returns).
-Cell (i, j) = (row, column) covers x in [x0 + j s, x0 + (j+1) s), y in [y0 + i s, ...).
+line segments (walls, fixtures), convex polygons (cars) rasterised at the cell size, or points
+(laser returns). Cell (i, j) = (row, column) covers x in [x0 + j s, x0 + (j+1) s), y in
+[y0 + i s, ...).
+
+For a holonomic base that keeps one heading (ours faces the line on every leg) the lethal set
+can be exact instead of a circle: the occupied cells dilated by the robot's footprint at that
+heading (a Minkowski sum, ``inflate(footprint_r=..., heading_rad=...)``); the cost then decays
+with the *clearance* c(x), the distance from x to the nearest lethal cell::
+
+    cost = 1 on the dilated set,   c_max exp(-k c)  for 0 < c <= r_inflation - r_inscribed
+
+The clearance field c (m, bilinear between cell centres) is what the Elastic Band sizes its
+bubbles with: how far the robot's centre can move from x before its footprint touches anything.
 """
 
 from __future__ import annotations
@@ -48,6 +59,8 @@ class Costmap:
         self.config = config
         self.occupied = np.zeros(shape, dtype=bool)
         self.cost = np.zeros(shape)
+        self.clearance = np.full(shape, math.inf)
+        self._finite_clearance = np.full(shape, 1e3)     # inf is not interpolable
 
     @classmethod
     def covering(cls, lower_m: ArrayLike, upper_m: ArrayLike, config: CostmapConfig) -> Costmap:
@@ -70,30 +83,103 @@ class Costmap:
     def contains(self, cell: tuple[int, int]) -> bool:
         return 0 <= cell[0] < self.shape[0] and 0 <= cell[1] < self.shape[1]
 
-    def mark_points(self, points_m: ArrayLike) -> None:
-        """Mark the cells holding these points (N, 2) as obstacles."""
+    def cells_of(self, points_m: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """(row, column) indices (N, 2) of points (N, 2), and which of them are on the map."""
         points = np.asarray(points_m, float).reshape(-1, 2)
         ij = np.floor((points - self.origin_m) / self.config.resolution_m).astype(int)[:, ::-1]
-        inside = (ij >= 0).all(axis=1) & (ij < np.array(self.shape)).all(axis=1)
+        return ij, (ij >= 0).all(axis=1) & (ij < np.array(self.shape)).all(axis=1)
+
+    def mark_points(self, points_m: ArrayLike) -> None:
+        """Mark the cells holding these points (N, 2) as obstacles."""
+        ij, inside = self.cells_of(points_m)
         self.occupied[ij[inside, 0], ij[inside, 1]] = True
+
+    def mark_discs(self, points_m: ArrayLike, radius_m: float) -> None:
+        """Mark every cell whose centre is within ``radius_m`` of one of the points."""
+        ij, inside = self.cells_of(points_m)
+        if not inside.any():
+            return
+        seeds = np.zeros(self.shape, dtype=bool)
+        seeds[ij[inside, 0], ij[inside, 1]] = True
+        r = int(radius_m / self.config.resolution_m)
+        di, dj = np.mgrid[-r:r + 1, -r:r + 1]
+        self.occupied |= ndimage.binary_dilation(seeds, structure=di**2 + dj**2 <= r * r)
 
     def mark_segments(self, segments_m: ArrayLike) -> None:
         """Mark the cells along line segments (N, 2, 2) as obstacles (sampled at half a cell)."""
-        for a, b in np.asarray(segments_m, float).reshape(-1, 2, 2):
-            steps = max(2, math.ceil(np.linalg.norm(b - a) / (0.5 * self.config.resolution_m)) + 1)
-            self.mark_points(a + np.linspace(0.0, 1.0, steps)[:, None] * (b - a))
-
-    def inflate(self) -> None:
-        """Recompute the cost layer from the occupied cells (the inflation law above)."""
-        c = self.config
-        if not self.occupied.any():
-            self.cost = np.zeros(self.shape)
+        segments = np.asarray(segments_m, float).reshape(-1, 2, 2)
+        if not len(segments):
             return
-        distance = ndimage.distance_transform_edt(~self.occupied) * c.resolution_m
-        decayed = c.max_free_cost * np.exp(-c.cost_scaling_1_m
-                                           * (distance - c.inscribed_radius_m))
-        cost = np.where(distance <= c.inflation_radius_m, decayed, 0.0)
-        self.cost = np.where(distance <= c.inscribed_radius_m, LETHAL, cost)
+        a, d = segments[:, 0], segments[:, 1] - segments[:, 0]
+        steps = np.maximum(2, np.ceil(np.hypot(d[:, 0], d[:, 1])
+                                      / (0.5 * self.config.resolution_m)).astype(int) + 1)
+        owner = np.repeat(np.arange(len(segments)), steps)
+        start = np.cumsum(steps) - steps
+        fraction = (np.arange(len(owner)) - start[owner]) / (steps[owner] - 1)
+        self.mark_points(a[owner] + fraction[:, None] * d[owner])
+
+    def mark_polygons(self, polygons_m: ArrayLike) -> None:
+        """Mark the cells whose centres lie inside convex polygons (M, K, 2), counter-clockwise,
+        and their outlines (so thin polygons are never missed)."""
+        polygons = np.asarray(polygons_m, float).reshape(-1, *np.shape(polygons_m)[-2:])
+        self.mark_segments(np.stack([polygons, np.roll(polygons, -1, axis=1)], axis=2))
+        for poly in polygons:
+            lower = np.array(self.cell_of(poly.min(axis=0))).clip(0, np.array(self.shape) - 1)
+            upper = np.array(self.cell_of(poly.max(axis=0))).clip(0, np.array(self.shape) - 1)
+            rows, cols = np.mgrid[lower[0]:upper[0] + 1, lower[1]:upper[1] + 1]
+            centres = self.origin_m + (np.stack([cols, rows], axis=-1) + 0.5) * \
+                self.config.resolution_m
+            edges = np.roll(poly, -1, axis=0) - poly
+            rel = centres[..., None, :] - poly
+            inside = (edges[:, 0] * rel[..., 1] - edges[:, 1] * rel[..., 0] >= 0.0).all(axis=-1)
+            self.occupied[rows[inside], cols[inside]] = True
+
+    def inflate(self, footprint_r: ArrayLike | None = None, heading_rad: float = 0.0) -> None:
+        """Recompute the cost layer from the occupied cells (the inflation laws above): by
+        the inscribed radius, or exactly by a footprint (corners (K, 2) in R) at a heading."""
+        c = self.config
+        if footprint_r is None:
+            distance = ndimage.distance_transform_edt(~self.occupied) * c.resolution_m
+            lethal = distance <= c.inscribed_radius_m
+            self.clearance = distance - c.inscribed_radius_m
+        else:
+            lethal = footprint_dilation(self.occupied, footprint_r, heading_rad, c.resolution_m)
+            self.clearance = ndimage.distance_transform_edt(~lethal) * c.resolution_m
+        if not lethal.any():
+            self.clearance = np.full(self.shape, math.inf)
+        self._finite_clearance = np.where(np.isfinite(self.clearance), self.clearance, 1e3)
+        decayed = c.max_free_cost * np.exp(-c.cost_scaling_1_m * self.clearance)
+        free_reach = c.inflation_radius_m - c.inscribed_radius_m
+        cost = np.where(self.clearance <= free_reach, decayed, 0.0)
+        self.cost = np.where(lethal, LETHAL, cost)
+
+    def clearance_at(self, points_m: ArrayLike) -> FloatArray:
+        """The clearance field (m) at points (N, 2) in W, bilinear between cell centres;
+        0 outside the map (the map's edge is as far as the robot may go)."""
+        points = np.asarray(points_m, float).reshape(-1, 2)
+        ji = (points - self.origin_m) / self.config.resolution_m - 0.5
+        return ndimage.map_coordinates(self._finite_clearance, [ji[:, 1], ji[:, 0]], order=1,
+                                       mode="constant", cval=0.0)
 
     def lethal(self, cell: tuple[int, int]) -> bool:
         return bool(self.cost[cell] >= LETHAL)
+
+
+def footprint_dilation(occupied: np.ndarray, footprint_r: ArrayLike, heading_rad: float,
+                       cell_m: float) -> np.ndarray:
+    """Cells where a robot centred there, at ``heading_rad``, would overlap an occupied cell:
+    the occupied set dilated by the footprint (a Minkowski sum on the grid)."""
+    corners = np.asarray(footprint_r, float) @ np.array(
+        [[math.cos(heading_rad), math.sin(heading_rad)],
+         [-math.sin(heading_rad), math.cos(heading_rad)]])
+    half = np.ceil(np.abs(corners).max(axis=0) / cell_m - 0.5).astype(int)   # (x, y) cells
+    rows, cols = np.mgrid[-half[1]:half[1] + 1, -half[0]:half[0] + 1]
+    offsets = np.stack([cols, rows], axis=-1) * cell_m
+    edges = np.roll(corners, -1, axis=0) - corners
+    rel = offsets[..., None, :] - corners
+    # a cell offset is covered when its centre is within half a cell of the footprint
+    cross = edges[:, 0] * rel[..., 1] - edges[:, 1] * rel[..., 0]
+    inside = (cross / np.linalg.norm(edges, axis=1) >= -0.5 * cell_m).all(axis=-1)
+    if inside.all():      # an axis-aligned rectangle: a separable maximum filter is exact
+        return ndimage.maximum_filter(occupied, size=inside.shape, mode="constant", cval=False)
+    return ndimage.binary_dilation(occupied, structure=inside)

@@ -1,0 +1,524 @@
+"""Experiment: the paper's factory evaluation (Unhelkar et al., IEEE RAM 2018, Figs. 8, 9).
+
+On the default workstation a car comes every d / v (car spacing over belt speed, about 76 s)
+and is at the station for 13 m of belt travel (about 165 s at 78.9 mm/s). The belt runs at a
+speed redrawn every ``speed_change_every_s`` from N(78.9, 1.7) mm/s and stops now and then
+(a Poisson process of ``stops_per_hour``, each stop ``stop_min_s``..``stop_max_s`` long), plus
+any ``scripted_stops``. A scripted worker (:mod:`hrc.world.worker`) walks round the table, the
+rack and the car. The robot runs its own software only - belt sensing, the EKF, the costmap,
+A* or OMPL, the Elastic Band and the executive (:mod:`navstack.executive`) - and does its task
+for each car. The simulator measures, against its ground truth:
+
+* collisions: onsets of the robot's footprint touching a wall, column, fixture, car or the
+  worker (checked at ``check_rate_hz``);
+* the smallest gap between the footprint and the worker's disc;
+* station keeping: the distance between the robot and Goal-A *where the car really is* during
+  every task at Goal-A (mean over the task time, then over the iterations);
+* the belt-line location updates in every static/dynamic transition (as in the sensing issue).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from hrc.experiments.closed_loop import ClosedLoop, RunSpec, SimulationConfig, points_in_world
+from hrc.experiments.localizer import EkfLocalizer
+from hrc.experiments.sensing import straddle_windows
+from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz, fingerprint
+from hrc.layout import Layout, default_layout_path, load_layout
+from hrc.world.worker import ScriptedWorker, WorkerConfig
+from navstack.config import StrictConfig, param
+from navstack.errors import ConfigError
+from navstack.executive import PHASES, Executive, ExecutiveConfig, Observation
+from navstack.geometry import Pose2D, Twist2D
+from navstack.planning.costmap import Costmap
+from navstack.planning.navigator import Navigator, NavigatorConfig, Obstacles
+from navstack.surface import SpeedChange, SpeedSchedule
+
+RESTART_GAP_S = 4.0    # s, a stop's ramps (0.5 s down, 3 s up) and a margin
+PAPER = {"task_time_s": (54.88, 3.34), "navigation_time_s": (19.83, 2.87)}
+
+
+@dataclass(frozen=True)
+class FactoryConfig(StrictConfig):
+    """The robot's navigation software and the factory's conditions (all but the run's spec).
+
+    ``navigator.planner.global_planner`` chooses the global planner by name: "astar" | "ompl".
+    """
+
+    navigator: NavigatorConfig = NavigatorConfig()
+    executive: ExecutiveConfig = ExecutiveConfig()
+    worker: WorkerConfig = WorkerConfig()
+    belt_speed_m_s: float = param(0.0789, gt=0.0, le=0.2, unit="m/s")
+    belt_speed_sd_m_s: float = param(0.0017, ge=0.0, le=0.05, unit="m/s")
+    speed_change_every_s: float = param(30.0, gt=1.0, unit="s")
+    stops_per_hour: float = param(4.0, ge=0.0, le=120.0, unit="1/h")
+    stop_min_s: float = param(5.0, ge=0.0, unit="s")
+    stop_max_s: float = param(20.0, ge=0.0, unit="s")
+    check_rate_hz: float = param(20.0, gt=0.0, le=1000.0, unit="Hz")
+    map_margin_m: float = param(8.0, gt=0.0, unit="m",
+                                doc="the costmap reaches this far along the line from x_W = 0")
+
+
+@dataclass(frozen=True)
+class FactorySpec(RunSpec):
+    iterations: int = 15
+    goal_b_every: int = 15              # every K-th iteration also goes to Goal-B (0: never)
+    worker: bool = True
+    scripted_stops: tuple[tuple[float, float], ...] = ()   # (start s, duration s)
+    layout_path: str = ""               # "" = the default workstation
+
+
+def with_global_planner(config: FactoryConfig, name: str) -> FactoryConfig:
+    """The configuration with the global planner chosen by name."""
+    planner = replace(config.navigator.planner, global_planner=name)
+    return replace(config, navigator=replace(config.navigator, planner=planner))
+
+
+# --------------------------------------------------------------------------- belt
+
+
+def factory_schedule(config: FactoryConfig, spec: FactorySpec, horizon_s: float,
+                     rng: np.random.Generator) -> SpeedSchedule:
+    """Belt speed: redrawn every ``speed_change_every_s``, random and scripted stops."""
+    scripted = sorted(spec.scripted_stops)
+    for (a, da), (b, _) in itertools.pairwise(scripted):
+        if b < a + da + RESTART_GAP_S:
+            raise ConfigError(f"scripted_stops: the stop at {b:g} s starts before the one at "
+                              f"{a:g} s has ended and the belt has restarted")
+    stops = list(scripted)
+    t = 0.0
+    while config.stops_per_hour > 0.0:
+        t += float(rng.exponential(3600.0 / config.stops_per_hour))
+        if t >= horizon_s:
+            break
+        stop = (t, float(rng.uniform(config.stop_min_s, config.stop_max_s)))
+        if all(stop[0] + stop[1] + RESTART_GAP_S < a or stop[0] > a + da + RESTART_GAP_S
+               for a, da in stops):
+            stops.append(stop)
+    stops.sort()
+
+    def speed() -> float:
+        return max(0.0, float(rng.normal(config.belt_speed_m_s, config.belt_speed_sd_m_s)))
+
+    changes: list[SpeedChange] = []
+    t_next = config.speed_change_every_s
+    for start, duration in [*stops, (math.inf, 0.0)]:
+        while t_next + 1.0 < start and t_next < horizon_s:
+            changes.append(SpeedChange(t_next, speed(), 1.0))
+            t_next += config.speed_change_every_s
+        if start == math.inf:
+            break
+        changes.append(SpeedChange(start, 0.0, 0.5))
+        changes.append(SpeedChange(start + 0.5 + duration, speed(), 3.0))
+        t_next = max(t_next, start + duration + 3.5 + 1.0)
+    return SpeedSchedule(speed(), tuple(changes))
+
+
+# --------------------------------------------------------------------------- environment
+
+
+@dataclass
+class FactoryEnvironment:
+    """The layout as the laser sees it, plus the worker's disc."""
+
+    layout: Layout
+    worker: ScriptedWorker | None
+
+    def static_map(self):
+        return self.layout.static_map()
+
+    def obstacle_segments_w(self, p_b_m: float) -> np.ndarray:
+        return self.layout.obstacle_segments_w(p_b_m)
+
+    def obstacle_circles_w(self) -> np.ndarray:
+        return np.zeros((0, 3)) if self.worker is None else self.worker.circle_w()
+
+
+def static_costmap(layout: Layout, config: FactoryConfig) -> Costmap:
+    """The navigator's static layer: walls (as thick as they are), columns and fixtures."""
+    belt = layout.belt_polygon_w()
+    walls = np.array([s.points for s in layout.walls]).reshape(-1, 2)
+    ys = np.concatenate([walls[:, 1], belt[:, 1]])
+    lower = (-config.map_margin_m, float(ys.min()) - 0.5)
+    upper = (config.map_margin_m, float(ys.max()) + 0.5)
+    costmap = Costmap.covering(lower, upper, config.navigator.costmap)
+    half = 0.5 * layout.wall_thickness_m
+    for wall in layout.walls:
+        a, b = wall.points
+        along = (b - a) / np.linalg.norm(b - a)
+        normal = np.array([-along[1], along[0]]) * half
+        a, b = a - along * half, b + along * half
+        costmap.mark_polygons(np.array([[a - normal, b - normal, b + normal, a + normal]]))
+    for box in layout.boxes:
+        costmap.mark_polygons(box.corners_w[None])
+    return costmap
+
+
+# --------------------------------------------------------------------------- the run
+
+
+@dataclass
+class FactoryLog:
+    """Per control cycle (t, phase, holds, velocities) and per check (safety) records."""
+
+    t_s: list[float] = field(default_factory=list)
+    wall_s: list[float] = field(default_factory=list)      # perf_counter at each cycle
+    phase: list[int] = field(default_factory=list)
+    holding: list[int] = field(default_factory=list)
+    iteration: list[int] = field(default_factory=list)
+    command_w: list[tuple[float, float]] = field(default_factory=list)
+    measured_w: list[tuple[float, float]] = field(default_factory=list)
+    goal_deviation_m: list[float] = field(default_factory=list)
+    true_p_b_m: list[float] = field(default_factory=list)
+    check_t_s: list[float] = field(default_factory=list)
+    person_gap_m: list[float] = field(default_factory=list)
+    worker_xy_w: list[tuple[float, float]] = field(default_factory=list)
+    contact: list[str] = field(default_factory=list)
+
+
+class FactoryRun:
+    """One factory evaluation: the closed loop with the executive as its commander."""
+
+    def __init__(self, spec: FactorySpec, config: SimulationConfig,
+                 factory: FactoryConfig) -> None:
+        if spec.resolved_localization != "ekf":
+            raise ConfigError("factory: localization: expected 'ekf' (the executive needs the "
+                              "EKF's belt position and its laser returns)")
+        self.spec, self.factory = spec, factory
+        base = load_layout(spec.layout_path or default_layout_path())
+        period = base.cars.spacing_m / factory.belt_speed_m_s
+        self.horizon_s = (spec.iterations + 1) * period + 120.0
+        schedule_rng, worker_rng = np.random.default_rng([spec.seed, 1]).spawn(2)
+        self.layout = base.with_speed(factory_schedule(factory, spec, self.horizon_s,
+                                                       schedule_rng))
+        self.worker = ScriptedWorker(factory.worker, self._station_car_pose, worker_rng) \
+            if spec.worker else None
+        self.loop = ClosedLoop(self.layout.surface(), self.layout.start_w, config, spec,
+                               np.zeros(4), FactoryEnvironment(self.layout, self.worker))
+        assert isinstance(self.loop.localizer, EkfLocalizer)
+        self.ekf_localizer: EkfLocalizer = self.loop.localizer
+        geometry = self.loop.config.geometry
+        self.navigator = Navigator(static_costmap(self.layout, factory), geometry.footprint_r,
+                                   factory.navigator, self.layout.start_w.theta)
+        self.executive = Executive(self.layout.cars, self.layout.start_w, self.layout.goal_a_i,
+                                   self.layout.goal_b_i, self.navigator, factory.executive,
+                                   spec.goal_b_every)
+        self.log = FactoryLog()
+        self._next_check_s = 0.0
+        self._in_contact = False
+        self.collisions = 0
+        self._last_t_s = 0.0
+
+    def _station_car_pose(self, p_b_m: float) -> Pose2D:
+        cars = self.layout.cars
+        x = self.factory.worker.station_x_w_m
+        index = round((p_b_m + cars.first_car_x_b_m - x) / cars.spacing_m)
+        return cars.car_pose_w(index, p_b_m)
+
+    # ------------------------------------------------------------------ per control cycle
+
+    def _commander(self, t_s: float, estimate: Pose2D) -> Twist2D:
+        world = self.loop.world
+        true_p_b = self.layout.belt.speed.distance_at(t_s)
+        footprint = world.footprint_w()
+        if self.worker is not None:
+            floor = self.loop.surface.velocity_at(self.worker.position_w[None], t_s)[0]
+            self.worker.step(t_s - self._last_t_s, true_p_b, footprint, floor)
+        self._last_t_s = t_s
+        if t_s + 1e-9 >= self._next_check_s:
+            self._next_check_s += 1.0 / self.factory.check_rate_hz
+            self._check_safety(t_s, world.pose_w, footprint, true_p_b)
+        twist_r = self.executive.step(self._observation(t_s, estimate))
+        self._record(t_s, estimate, twist_r, true_p_b)
+        return twist_r
+
+    def _observation(self, t_s: float, estimate: Pose2D) -> Observation:
+        ekf = self.ekf_localizer.ekf
+        surface = self.loop.controller.surface
+        speed, _ = self.loop.floor.belt_speed(t_s)
+        footprint = estimate.transform(self.loop.config.geometry.footprint_r)
+        points = self.ekf_localizer.take_scan_points_w()
+        obstacles = None if points is None else Obstacles(self._car_outlines(ekf.p_b_m),
+                                                          points)
+        floor_v = surface.velocity_at(estimate.position[None], t_s)[0]
+        return Observation(
+            t_s=t_s, pose_w=estimate,
+            position_sigma_m=float(np.sqrt(max(ekf.P[0, 0], ekf.P[1, 1]))),
+            p_b_m=ekf.p_b_m, belt_speed_m_s=speed,
+            belt_speed_fresh=self.loop.floor.belt_speed_fresh(t_s),
+            floor_velocity_w=(float(floor_v[0]), float(floor_v[1])),
+            touches_belt=bool(surface.on_belt(footprint).any()),
+            obstacles=obstacles)
+
+    def _car_outlines(self, p_b_m: float) -> np.ndarray:
+        near = [i for i in self.layout.cars_on_belt(p_b_m)
+                if abs(self.layout.cars.car_pose_w(i, p_b_m).x) <= self.factory.map_margin_m + 3]
+        return np.array([self.layout.car_corners_w(i, p_b_m) for i in near]).reshape(-1, 4, 2)
+
+    def _check_safety(self, t_s: float, pose_w: Pose2D, footprint_w: np.ndarray,
+                      true_p_b_m: float) -> None:
+        hit = self.layout.footprint_conflict(pose_w, p_b_m=true_p_b_m) or ""
+        gap = math.inf
+        if self.worker is not None:
+            gap = self.worker.gap_m(footprint_w)
+            if gap <= 0.0 and not hit:
+                hit = "the worker"
+        if hit and not self._in_contact:
+            self.collisions += 1
+        self._in_contact = bool(hit)
+        log = self.log
+        log.check_t_s.append(t_s)
+        log.person_gap_m.append(gap)
+        log.worker_xy_w.append(tuple(self.worker.position_w) if self.worker else (math.nan,) * 2)
+        log.contact.append(hit)
+
+    def _record(self, t_s: float, estimate: Pose2D, twist_r: Twist2D, true_p_b_m: float) -> None:
+        executive, log = self.executive, self.log
+        log.t_s.append(t_s)
+        log.wall_s.append(time.perf_counter())
+        log.phase.append(PHASES.index(executive.phase))
+        log.holding.append(int(executive.hold_reason is not None))
+        log.iteration.append(len(executive.iterations))
+        command = twist_r.rotated(estimate.theta)
+        log.command_w.append((command.vx, command.vy))
+        measured = self.loop.world.twist_w
+        log.measured_w.append((measured.vx, measured.vy))
+        deviation = math.nan
+        if executive.phase in ("task_a", "task_b"):
+            goal = executive.goal_w(true_p_b_m)
+            deviation = float(np.linalg.norm(goal.position - self.loop.world.pose_w.position))
+        log.goal_deviation_m.append(deviation)
+        log.true_p_b_m.append(true_p_b_m)
+
+    # ------------------------------------------------------------------ driving it
+
+    def _done(self) -> bool:
+        iterations = self.executive.iterations
+        return len(iterations) >= self.spec.iterations and iterations[-1].outcome != "running" \
+            and self.executive.phase == "wait"
+
+    def run(self, on_iteration=None) -> None:
+        """Simulate until the iterations are done or the horizon is reached;
+        ``on_iteration(executive)`` is called each time one ends."""
+        reported = 0
+
+        def stop() -> bool:
+            nonlocal reported
+            finished = [it for it in self.executive.iterations if it.outcome != "running"]
+            if on_iteration is not None and len(finished) > reported:
+                reported = len(finished)
+                on_iteration(self)
+            return self._done()
+
+        self.loop.run(self.horizon_s, self._commander, stop)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        log = {name: np.asarray(values) for name, values in vars(self.log).items()}
+        return {**self.loop.arrays(), **{f"factory_{k}": v for k, v in log.items()}}
+
+
+# --------------------------------------------------------------------------- metrics
+
+
+def iteration_rows(run: FactoryRun) -> list[dict]:
+    """One row per iteration (the CSV): times, outcome, station keeping, safety, belt stops."""
+    log = run.log
+    t = np.asarray(log.t_s)
+    deviation = np.asarray(log.goal_deviation_m)
+    phase = np.asarray(log.phase)
+    number = np.asarray(log.iteration)
+    check_t = np.asarray(log.check_t_s)
+    gaps = np.asarray(log.person_gap_m)
+    schedule = run.layout.belt.speed
+    rows = []
+    for it in run.executive.iterations:
+        mine = number == it.number
+        at_a = mine & (phase == PHASES.index("task_a"))
+        end = it.returned_s if it.returned_s is not None else (t[mine][-1] if mine.any() else
+                                                               it.depart_s)
+        in_window = (check_t >= it.depart_s) & (check_t <= end)
+        approach_end = it.task_started_s if it.task_started_s is not None else end
+        rows.append({
+            "iteration": it.number, "car": it.car, "goal_b": it.goal_b, "outcome": it.outcome,
+            "depart_s": round(it.depart_s, 3),
+            "task_time_s": _round(it.task_time_s),
+            "navigation_time_s": round(it.navigation_time_s, 3),
+            "station_keeping_mean_deviation_m":
+                _round(float(np.nanmean(deviation[at_a])) if at_a.any() else None, 5),
+            "station_keeping_max_deviation_m":
+                _round(float(np.nanmax(deviation[at_a])) if at_a.any() else None, 5),
+            "min_separation_to_person_m":
+                _round(float(gaps[in_window].min()) if in_window.any() and
+                       np.isfinite(gaps[in_window]).any() else None, 4),
+            "blocked": it.blocked, "safe_stops": it.safe_stops,
+            "belt_stops_during_approach": _stops_between(schedule, it.depart_s, approach_end),
+            "belt_stops_during_task": _stops_between(schedule, approach_end,
+                                                     it.task_ended_s or approach_end),
+        })
+    return rows
+
+
+def _stops_between(schedule: SpeedSchedule, start_s: float, end_s: float) -> int:
+    return sum(1 for c in schedule.changes if c.speed_m_s == 0.0 and start_s <= c.t_s <= end_s)
+
+
+def _round(value: float | None, digits: int = 3) -> float | None:
+    return None if value is None else round(float(value), digits)
+
+
+def _mean_sd(values: list[float]) -> dict:
+    if not values:
+        return {"mean": None, "sd": None}
+    sd = float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+    return {"mean": float(np.mean(values)), "sd": sd}
+
+
+def transition_metrics(arrays: dict, footprint_r: np.ndarray, layout: Layout) -> dict:
+    corners = points_in_world(arrays["pose"], footprint_r)
+    windows = straddle_windows(arrays["t_s"], layout.belt.contains(corners))
+    updates = arrays.get("edge_update_t_s", np.zeros(0))
+    counts = [int(np.sum((updates >= a) & (updates <= b))) for a, b in windows]
+    return {
+        "transitions": len(windows),
+        "transitions_without_line_update": int(sum(c == 0 for c in counts)),
+        "line_updates_per_transition_median": float(np.median(counts)) if counts else None,
+    }
+
+
+def factory_metrics(run: FactoryRun, arrays: dict, rows: list[dict], wall_s: float) -> dict:
+    completed = [r for r in rows if r["outcome"] == "completed"]
+    deviations = [r["station_keeping_mean_deviation_m"] for r in completed
+                  if r["station_keeping_mean_deviation_m"] is not None]
+    gaps = np.asarray(run.log.person_gap_m)
+    sim_s = float(arrays["t_s"][-1]) if len(arrays["t_s"]) else 0.0
+    return {
+        "iterations": len(rows),
+        "completed": len(completed),
+        "skipped_or_aborted": [r["outcome"] for r in rows if r["outcome"] != "completed"],
+        "goal_b_iterations": sum(1 for r in completed if r["goal_b"]),
+        "collisions": run.collisions,
+        "contacts": sorted({c for c in run.log.contact if c}),
+        "min_separation_to_person_m": float(gaps.min()) if np.isfinite(gaps).any() else None,
+        "task_time_s": _mean_sd([r["task_time_s"] for r in completed]),
+        "navigation_time_s": _mean_sd([r["navigation_time_s"] for r in completed]),
+        "paper": {k: {"mean": m, "sd": s} for k, (m, s) in PAPER.items()},
+        "station_keeping_mean_deviation_m": float(np.mean(deviations)) if deviations else None,
+        "station_keeping_max_deviation_m": max((r["station_keeping_max_deviation_m"]
+                                                for r in completed
+                                                if r["station_keeping_max_deviation_m"]),
+                                               default=None),
+        "blocked_events": sum(r["blocked"] for r in rows),
+        "safe_stops": sum(r["safe_stops"] for r in rows),
+        "belt_stops_during_approach": sum(r["belt_stops_during_approach"] for r in rows),
+        "belt_stops_during_task": sum(r["belt_stops_during_task"] for r in rows),
+        **transition_metrics(arrays, run.loop.config.geometry.footprint_r, run.layout),
+        "global_planner": run.factory.navigator.planner.global_planner,
+        "seed": run.spec.seed,
+        "simulated_s": sim_s,
+        "wall_s": wall_s,
+        "real_time_factor": sim_s / wall_s if wall_s > 0 else None,
+    }
+
+
+# --------------------------------------------------------------------------- output
+
+CSV_COLUMNS = ("iteration", "car", "goal_b", "outcome", "depart_s", "task_time_s",
+               "navigation_time_s", "station_keeping_mean_deviation_m",
+               "station_keeping_max_deviation_m", "min_separation_to_person_m", "blocked",
+               "safe_stops", "belt_stops_during_approach", "belt_stops_during_task")
+
+
+def rows_csv(rows: list[dict]) -> str:
+    lines = [",".join(CSV_COLUMNS)]
+    for row in rows:
+        lines.append(",".join("" if row[c] is None else str(row[c]) for c in CSV_COLUMNS))
+    return "\n".join(lines) + "\n"
+
+
+def run_factory(spec: FactorySpec, config: SimulationConfig | None = None,
+                factory: FactoryConfig | None = None, out: Path | None = None,
+                progress: TextIO | None = None) -> dict:
+    """Run (or, when ``out`` holds a finished run with the same settings and code, load) the
+    factory evaluation. Writes ``iterations.csv`` after every iteration (atomically), then
+    ``factory.json``, ``factory.npz`` and the figures."""
+    config, factory = config or SimulationConfig(), factory or FactoryConfig()
+    stamp = fingerprint(spec, config, factory)
+    if out is not None:
+        stored = _load_finished(out, stamp)
+        if stored is not None:
+            return {"metrics": stored, "stored": True}
+    run = FactoryRun(spec, config, factory)
+    started = time.perf_counter()
+
+    def on_iteration(current: FactoryRun) -> None:
+        rows = iteration_rows(current)
+        if out is not None:
+            atomic_write_bytes(out / "iterations.csv", rows_csv(rows).encode())
+        if progress is not None:
+            done = [r for r in rows if r["outcome"] != "running"][-1]
+            print(f"[{done['iteration']}/{spec.iterations}] car {done['car']}: {done['outcome']}"
+                  f", task {done['task_time_s']} s, navigation {done['navigation_time_s']} s "
+                  f"(sim {current.loop.world.t_s:.0f} s, wall "
+                  f"{time.perf_counter() - started:.0f} s)", file=progress, flush=True)
+
+    run.run(on_iteration)
+    arrays = run.arrays()
+    rows = iteration_rows(run)
+    metrics = factory_metrics(run, arrays, rows, time.perf_counter() - started)
+    if out is not None:
+        atomic_write_bytes(out / "iterations.csv", rows_csv(rows).encode())
+        atomic_write_npz(out / "factory.npz", arrays)
+        atomic_write_json(out / "factory.json", {"fingerprint": stamp, "spec": asdict(spec),
+                                                 "metrics": metrics, "rows": rows})
+    return {"metrics": metrics, "rows": rows, "run": run, "arrays": arrays, "stored": False}
+
+
+def _load_finished(out: Path, stamp: str) -> dict | None:
+    try:
+        stored = json.loads((out / "factory.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return stored["metrics"] if stored.get("fingerprint") == stamp else None
+
+
+def render_factory(metrics: dict) -> str:
+    """The run's figures beside the paper's, as a short text table."""
+    def mean_sd(d: dict) -> str:
+        return "-" if d["mean"] is None else f"{d['mean']:.2f} s (sd {d['sd']:.2f})"
+
+    rows = [
+        ("iterations completed", f"{metrics['completed']} of {metrics['iterations']}", "15 of 15"),
+        ("collisions", str(metrics["collisions"]), "0"),
+        ("task time", mean_sd(metrics["task_time_s"]), "54.88 s (sd 3.34)"),
+        ("navigation time", mean_sd(metrics["navigation_time_s"]), "19.83 s (sd 2.87)"),
+        ("station keeping, mean deviation",
+         _fmt_m(metrics["station_keeping_mean_deviation_m"]), "< 0.02 m"),
+        ("closest approach to the worker", _fmt_m(metrics["min_separation_to_person_m"]), "-"),
+        ("transitions without a line update",
+         f"{metrics['transitions_without_line_update']} of {metrics['transitions']}", "0"),
+        ("line updates per transition, median",
+         str(metrics["line_updates_per_transition_median"]), "1.5"),
+        ("belt stops during approach / task",
+         f"{metrics['belt_stops_during_approach']} / {metrics['belt_stops_during_task']}", "-"),
+        ("blocked (person in the way) / safe stops",
+         f"{metrics['blocked_events']} / {metrics['safe_stops']}", "-"),
+        ("real-time factor", f"{metrics['real_time_factor']:.2f}"
+         if metrics.get("real_time_factor") else "-", "-"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    lines = [f"{'':<{width}}  {'ours':<22}  paper", *(f"{a:<{width}}  {b:<22}  {c}"
+                                                      for a, b, c in rows)]
+    return "\n".join(lines)
+
+
+def _fmt_m(value: float | None) -> str:
+    return "-" if value is None else f"{value:.4f} m"

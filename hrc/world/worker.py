@@ -1,0 +1,118 @@
+"""A scripted worker: walks a round of waypoints in the workstation and around the car.
+
+A stand-in for the recorded walks of the human-motion issue: the worker walks at
+``speed_m_s`` from waypoint to waypoint, dwelling at each for a time drawn uniformly from
+[``dwell_min_s``, ``dwell_max_s``]. A waypoint is either in W (the rack, the table) or in
+the frame I of the car at the station (round its ends and along its far side), so the round
+follows the line. The worker is a disc of ``radius_m`` to the laser scanners and to the
+collision check, walks relative to the floor under them (standing on the belt, they ride
+it), and does not take a step that would bring them nearer the robot's footprint than
+``yield_distance_m`` (people do not walk into a robot); after ``give_way_s`` of waiting they
+give up that waypoint and walk on to the next. The robot must still keep clear of a standing
+or approaching person.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from navstack.config import StrictConfig, param
+from navstack.geometry import FloatArray, Pose2D, point_polygon_distance_m
+
+# (frame, x m, y m): "W" world, "I" the car at the station (x_I along the car, y_I left)
+DEFAULT_ROUND: tuple[tuple[str, float, float], ...] = (
+    ("W", -1.9, -1.9),      # at the work table
+    ("W", -1.8, -0.5),      # at the line, upstream
+    ("I", -3.0, -1.4),      # behind the car, near side (on the belt)
+    ("I", -3.0, 1.4),       # behind the car, far side
+    ("I", 1.8, 1.4),        # along the far side (past Goal-B) to its front half
+    ("I", 3.0, 1.4),        # in front of the car, far side
+    ("I", 3.0, -1.4),       # in front of the car, near side
+    ("W", 1.8, -0.5),       # at the line, downstream
+    ("W", -1.8, -0.5),      # along the line to upstream: across the robot's lane
+    ("W", 1.9, -3.7),       # at the parts rack
+)
+
+
+@dataclass(frozen=True)
+class WorkerConfig(StrictConfig):
+    speed_m_s: float = param(1.0, gt=0.0, le=3.0, unit="m/s")
+    radius_m: float = param(0.25, gt=0.0, le=1.0, unit="m")
+    dwell_min_s: float = param(2.0, ge=0.0, le=600.0, unit="s")
+    dwell_max_s: float = param(8.0, ge=0.0, le=600.0, unit="s")
+    yield_distance_m: float = param(0.6, ge=0.0, le=5.0, unit="m",
+                                    doc="stop while the robot is this close ahead")
+    give_way_s: float = param(3.0, gt=0.0, le=600.0, unit="s",
+                              doc="after waiting this long for the robot, walk to the next point")
+    station_x_w_m: float = param(-1.0, unit="m",
+                                 doc="the car whose centre is nearest this x_W is 'the car'")
+
+
+class ScriptedWorker:
+    """One worker on a round of waypoints; :meth:`step` moves them by dt."""
+
+    def __init__(self, config: WorkerConfig, car_pose_w, rng: np.random.Generator,
+                 round_: tuple[tuple[str, float, float], ...] = DEFAULT_ROUND) -> None:
+        self.config = config
+        self.car_pose_w = car_pose_w          # callable: p_b (m) -> pose of the station's car
+        self.round = round_
+        self.rng = rng
+        self.index = 0
+        self.position_w = self._waypoint_w(0, 0.0)
+        self.dwell_left_s = self._dwell()
+        self.waited_s = 0.0
+        self.walked_m = 0.0
+
+    def _dwell(self) -> float:
+        return float(self.rng.uniform(self.config.dwell_min_s, self.config.dwell_max_s))
+
+    def _waypoint_w(self, index: int, p_b_m: float) -> FloatArray:
+        frame, x, y = self.round[index % len(self.round)]
+        if frame == "W":
+            return np.array([x, y])
+        car: Pose2D = self.car_pose_w(p_b_m)
+        return car.transform([x, y])
+
+    def step(self, dt_s: float, p_b_m: float, robot_footprint_w: FloatArray,
+             floor_velocity_w: ArrayLike = (0.0, 0.0)) -> None:
+        """Advance by ``dt_s``. Walking is relative to the floor: on the belt the worker is
+        carried along with it, walking or standing."""
+        self.position_w = self.position_w + np.asarray(floor_velocity_w, float) * dt_s
+        if self.dwell_left_s > 0.0:
+            self.dwell_left_s -= dt_s
+            return
+        target = self._waypoint_w(self.index + 1, p_b_m)
+        offset = target - self.position_w
+        distance = float(np.hypot(*offset))
+        if distance < 1e-6:
+            self.index = (self.index + 1) % len(self.round)
+            self.dwell_left_s = self._dwell()
+            return
+        move = offset / distance * min(distance, self.config.speed_m_s * dt_s)
+        if self._closes_in_on_robot(move, robot_footprint_w):
+            self.waited_s += dt_s
+            if self.waited_s >= self.config.give_way_s:
+                self.index, self.waited_s = (self.index + 1) % len(self.round), 0.0
+            return
+        self.waited_s = 0.0
+        self.position_w = self.position_w + move
+        self.walked_m += float(np.hypot(*move))
+
+    def gap_m(self, footprint_w: FloatArray, position_w: FloatArray | None = None) -> float:
+        """Gap (m) between a footprint and the worker's disc (< 0: they overlap)."""
+        centre = self.position_w if position_w is None else position_w
+        return point_polygon_distance_m(footprint_w, centre) - self.config.radius_m
+
+    def _closes_in_on_robot(self, move_w: FloatArray, footprint_w: FloatArray) -> bool:
+        """Whether this step would bring the worker nearer the robot, and within
+        ``yield_distance_m`` of it."""
+        after = self.gap_m(footprint_w, self.position_w + move_w)
+        return after <= self.config.yield_distance_m and after < self.gap_m(footprint_w)
+
+    def circle_w(self) -> FloatArray:
+        """[x, y, radius] (m, W) for the laser scanners."""
+        return np.array([[self.position_w[0], self.position_w[1], self.config.radius_m]])
+

@@ -1,0 +1,367 @@
+"""The factory task as a state machine: Start -> Goal-A -> task -> [Goal-B -> task] -> Start.
+
+Unhelkar et al. (IEEE RAM 2018), "System Evaluation on Factory Floor": each car that comes to
+the workstation gets one iteration. The robot waits at Start (static floor) until the next car
+reaches the departure point ``depart_car_x_b_m`` (its centre's x_B), navigates to Goal-A (in
+the car's frame I, on the belt), keeps station there relative to the moving car for
+``task_duration_s``, optionally goes round the car to Goal-B (every K-th iteration) and does a
+second task there, and returns to Start. A task must end while the car is still at the station
+(its centre x_B <= ``station_exit_x_b_m``); a car that cannot be served in time is skipped and
+reported.
+
+Phases::
+
+    wait -> to_a -> task_a -> [to_b -> task_b] -> to_start -> wait
+
+Navigating (``to_*``): the Elastic Band of :mod:`navstack.planning.navigator` aims at the goal
+moving with the belt velocity u (the EKF's belt-speed estimate along the belt direction, so a
+belt stop stops the goal with its car); within the band's tolerance the pose tracker takes
+over and settles position and heading; the task starts once |p - g| <= ``goal_tolerance_m``
+and the heading is within ``heading_tolerance_deg``. Station keeping is the tracking law of
+:mod:`navstack.tracking` with the goal pose g(p_b) as reference and u as feed-forward.
+
+Exceptions, which keep the phase and hold the robot:
+
+* ``blocked``   - the band cannot be kept collision-free (a person in the way): hold; every
+                  ``blocked_wait_s`` try a new global plan with the newest scan, go on when one
+                  exists;
+* ``safe_stop`` - the belt speed is stale while the robot touches the belt, or the position
+                  1-sigma exceeds ``max_position_sigma_m``: hold until healthy for
+                  ``recover_s``, then replan.
+
+To *hold* on a moving floor is to move with the floor under the robot (v^W = the sensed floor
+velocity at its centre, no rotation): locked wheels do the same, so nothing scrubs, and the
+robot keeps its place relative to the cars beside it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from navstack.config import StrictConfig, param
+from navstack.errors import PlanningError
+from navstack.geometry import FloatArray, Pose2D, Twist2D, wrap_angle
+from navstack.map import CarLine
+from navstack.planning.navigator import FloorDisplacement, Navigator, Obstacles
+from navstack.tracking import TrackerConfig, track
+
+PHASES = ("wait", "to_a", "task_a", "to_b", "task_b", "to_start")
+NAVIGATING = ("to_a", "to_b", "to_start")
+
+
+@dataclass(frozen=True)
+class ExecutiveConfig(StrictConfig):
+    task_duration_s: float = param(35.0, gt=0.0, le=3600.0, unit="s",
+                                   doc="work at Goal-A, station keeping beside the car")
+    task_b_duration_s: float = param(10.0, gt=0.0, le=3600.0, unit="s",
+                                     doc="work at Goal-B")
+    depart_car_x_b_m: float = param(-2.5, unit="m",
+                                    doc="leave Start when the next car's centre passes this x_B")
+    station_exit_x_b_m: float = param(6.0, unit="m",
+                                      doc="a car whose centre passes this x_B has left the station")
+    goal_tolerance_m: float = param(0.02, gt=0.0, le=1.0, unit="m")
+    heading_tolerance_deg: float = param(3.0, gt=0.0, le=180.0, unit="deg")
+    settle_radius_m: float = param(0.10, gt=0.0, le=2.0, unit="m",
+                                   doc="closer than this to the goal, the pose tracker settles")
+    planning_speed_m_s: float = param(0.25, gt=0.0, le=2.0, unit="m/s",
+                                      doc="mean speed assumed when judging if a car can be served")
+    blocked_wait_s: float = param(2.0, gt=0.0, le=60.0, unit="s")
+    recover_s: float = param(1.0, ge=0.0, le=60.0, unit="s")
+    max_position_sigma_m: float = param(0.05, gt=0.0, le=10.0, unit="m")
+    local_rate_hz: float = param(20.0, gt=0.0, le=1000.0, unit="Hz",
+                                 doc="Elastic Band cycles per second")
+    tracker: TrackerConfig = TrackerConfig()
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the executive is told each control cycle (all estimates, frames in the names)."""
+
+    t_s: float
+    pose_w: Pose2D
+    position_sigma_m: float
+    p_b_m: float                          # belt position: where the cars are (Eq. 2)
+    belt_speed_m_s: float
+    belt_speed_fresh: bool
+    floor_velocity_w: tuple[float, float]  # sensed floor velocity under the robot's centre
+    touches_belt: bool                    # some wheel or the footprint is on the belt
+    obstacles: Obstacles | None = None    # None: no new scan since the last cycle
+
+
+@dataclass
+class Iteration:
+    """One car's iteration; times in s on the robot's clock (None: did not happen).
+    ``navigation_time_s`` is the time spent in the ``to_*`` phases, holds included."""
+
+    number: int
+    car: int
+    goal_b: bool
+    depart_s: float
+    events: list[tuple[float, str]] = field(default_factory=list)
+    navigation_time_s: float = 0.0
+    task_started_s: float | None = None
+    task_ended_s: float | None = None
+    returned_s: float | None = None
+    outcome: str = "running"              # completed | skipped: ... | running
+    blocked: int = 0
+    safe_stops: int = 0
+
+    @property
+    def task_time_s(self) -> float | None:
+        return None if self.returned_s is None else self.returned_s - self.depart_s
+
+
+class Executive:
+    """Runs the iterations; :meth:`step` returns the body twist command in R."""
+
+    def __init__(self, cars: CarLine, start_w: Pose2D, goal_a_i: Pose2D,
+                 goal_b_i: Pose2D | None, navigator: Navigator, config: ExecutiveConfig,
+                 goal_b_every: int = 0) -> None:
+        self.cars, self.start_w = cars, start_w
+        self.goal_a_i, self.goal_b_i = goal_a_i, goal_b_i
+        self.navigator, self.config = navigator, config
+        self.goal_b_every = goal_b_every
+        self.phase = "wait"
+        self.hold_reason: str | None = None      # blocked | safe_stop | None
+        self.iterations: list[Iteration] = []
+        self.next_car = self._first_car()
+        self._velocity_w = np.zeros(2)
+        self._travel_heading = start_w.theta
+        self._pending: Obstacles | None = None     # sensed since the last local cycle
+        self._newest: Obstacles | None = None      # the newest sensed, in any phase
+        self._last_local_s: float | None = None
+        self._next_local_s = -math.inf
+        self._phase_start_s = 0.0
+        self._hold_since_s = 0.0
+        self._healthy_since_s: float | None = None
+        self._last_t_s: float | None = None
+
+    # ------------------------------------------------------------------ geometry
+
+    def _first_car(self) -> int:
+        """The car nearest the departure point at p_b = 0 (it may be up to half a spacing
+        past it: whether it can still be served is judged when the robot would leave)."""
+        return math.ceil((self.cars.first_car_x_b_m - self.config.depart_car_x_b_m)
+                         / self.cars.spacing_m - 0.5)
+
+    def car_x_b_m(self, car: int, p_b_m: float) -> float:
+        return p_b_m + self.cars.first_car_x_b_m - car * self.cars.spacing_m
+
+    def goal_w(self, p_b_m: float, phase: str | None = None) -> Pose2D:
+        phase = phase or self.phase
+        if phase in ("to_start", "wait"):
+            return self.start_w
+        goal_i = self.goal_a_i if phase in ("to_a", "task_a") else self.goal_b_i
+        assert goal_i is not None
+        return self.cars.car_pose_w(self.current.car, p_b_m).compose(goal_i)
+
+    def goal_velocity_w(self, obs: Observation, phase: str | None = None) -> FloatArray:
+        if (phase or self.phase) in ("to_start", "wait"):
+            return np.zeros(2)
+        return obs.belt_speed_m_s * self.cars.belt.direction_w
+
+    @property
+    def current(self) -> Iteration:
+        return self.iterations[-1]
+
+    # ------------------------------------------------------------------ the cycle
+
+    def step(self, obs: Observation) -> Twist2D:
+        dt = 0.0 if self._last_t_s is None else obs.t_s - self._last_t_s
+        self._last_t_s = obs.t_s
+        if obs.obstacles is not None:
+            self._pending = self._newest = obs.obstacles
+        if self.phase in NAVIGATING:
+            self.current.navigation_time_s += dt
+        if self.phase == "wait":
+            return self._wait(obs)
+        if self._must_stop(obs):
+            return self._hold(obs)
+        if self.hold_reason is not None and not self._release(obs):
+            return self._hold(obs)
+        if self.phase in NAVIGATING:
+            return self._navigate(obs)
+        return self._task(obs)
+
+    def _wait(self, obs: Observation) -> Twist2D:
+        x_car = self.car_x_b_m(self.next_car, obs.p_b_m)
+        if x_car >= self.config.depart_car_x_b_m and obs.belt_speed_fresh:
+            self._begin_iteration(obs, x_car)
+        return track(self.start_w, Twist2D(), obs.pose_w, self.config.tracker)
+
+    def _begin_iteration(self, obs: Observation, x_car_b_m: float) -> None:
+        number = len(self.iterations) + 1
+        goal_b = bool(self.goal_b_every) and self.goal_b_i is not None and \
+            number % self.goal_b_every == 0
+        self.iterations.append(Iteration(number, self.next_car, goal_b, obs.t_s))
+        self.next_car += 1
+        if not self._car_can_be_served(obs, x_car_b_m, include_travel=True):
+            self._finish("skipped: the car would leave the station before the task ends", obs)
+            return
+        self._enter("to_a", obs)
+
+    def _car_can_be_served(self, obs: Observation, x_car_b_m: float,
+                           include_travel: bool) -> bool:
+        c = self.config
+        work = c.task_duration_s if self.phase in ("wait", "to_a") else 0.0
+        if self.current.goal_b and self.phase != "task_b":
+            work += c.task_b_duration_s
+        travel = 0.0
+        if include_travel:
+            distance = float(np.linalg.norm(self.goal_w(obs.p_b_m, "to_a").position
+                                            - obs.pose_w.position))
+            travel = distance / c.planning_speed_m_s
+        if obs.belt_speed_m_s <= 1e-3:
+            return x_car_b_m <= c.station_exit_x_b_m
+        return x_car_b_m + obs.belt_speed_m_s * (travel + work) <= c.station_exit_x_b_m
+
+    def _enter(self, phase: str, obs: Observation) -> None:
+        self.phase = phase
+        self._phase_start_s = obs.t_s
+        self.current.events.append((obs.t_s, phase))
+        if phase in NAVIGATING:
+            self._replan(obs)
+        elif phase in ("task_a", "task_b") and self.current.task_started_s is None:
+            self.current.task_started_s = obs.t_s
+
+    def _finish(self, outcome: str, obs: Observation) -> None:
+        """Record the outcome; back to Start (or, when there already, wait for a car)."""
+        self.current.outcome = outcome
+        self.current.events.append((obs.t_s, outcome))
+        if self.phase == "wait":
+            return
+        self._enter("to_start", obs)
+
+    def _back_at_start(self, obs: Observation) -> None:
+        if self.current.outcome == "running":
+            self.current.outcome = "completed"
+            self.current.returned_s = obs.t_s
+        self.current.events.append((obs.t_s, "at start"))
+        self.phase = "wait"
+
+    # ------------------------------------------------------------------ navigation
+
+    def _replan(self, obs: Observation) -> bool:
+        goal = self.goal_w(obs.p_b_m)
+        try:
+            self.navigator.plan(obs.pose_w.position, goal.position, self.goal_velocity_w(obs),
+                                self._newest, obs.pose_w.theta)
+        except PlanningError:
+            self._start_hold("blocked", obs)
+            return False
+        self._travel_heading = obs.pose_w.theta
+        self._next_local_s = -math.inf
+        self._last_local_s = None
+        return True
+
+    def _navigate(self, obs: Observation) -> Twist2D:
+        goal = self.goal_w(obs.p_b_m)
+        u = self.goal_velocity_w(obs)
+        error = float(np.linalg.norm(goal.position - obs.pose_w.position))
+        if error <= self.config.settle_radius_m:
+            if error <= self.config.goal_tolerance_m and self._heading_ok(obs, goal):
+                self._arrived(obs)
+            return self._keep_station(obs, goal, u)
+        if obs.t_s + 1e-9 >= self._next_local_s:
+            self._next_local_s = obs.t_s + 1.0 / self.config.local_rate_hz
+            velocity, band = self.navigator.step(obs.pose_w.position, goal.position, u,
+                                                 self._pending, self._belt_carry(obs))
+            self._pending = None
+            self._last_local_s = obs.t_s
+            if not band.feasible:
+                self._start_hold("blocked", obs)
+                return self._hold(obs)
+            self._velocity_w = velocity
+        omega = self.config.tracker.heading_gain_1_s * \
+            wrap_angle(self._travel_heading - obs.pose_w.theta)
+        return Twist2D(float(self._velocity_w[0]), float(self._velocity_w[1]),
+                       float(omega)).rotated(-obs.pose_w.theta)
+
+    def _belt_carry(self, obs: Observation) -> FloorDisplacement:
+        """How far the belt carried each point since the last local cycle (0 off the belt)."""
+        dt = 0.0 if self._last_local_s is None else obs.t_s - self._last_local_s
+        step = obs.belt_speed_m_s * dt * self.cars.belt.direction_w
+        belt = self.cars.belt
+        return lambda points: belt.contains(points)[:, None] * step
+
+    def _heading_ok(self, obs: Observation, goal: Pose2D) -> bool:
+        return abs(wrap_angle(goal.theta - obs.pose_w.theta)) <= \
+            math.radians(self.config.heading_tolerance_deg)
+
+    def _keep_station(self, obs: Observation, goal: Pose2D, u: FloatArray) -> Twist2D:
+        return track(goal, Twist2D(float(u[0]), float(u[1]), 0.0), obs.pose_w,
+                     self.config.tracker)
+
+    def _arrived(self, obs: Observation) -> None:
+        if self.phase == "to_start":
+            self._back_at_start(obs)
+            return
+        x_car = self.car_x_b_m(self.current.car, obs.p_b_m)
+        if self.phase == "to_a" and not self._car_can_be_served(obs, x_car, False):
+            self._finish("skipped: the car left the station before the task could start", obs)
+            return
+        self._enter("task_a" if self.phase == "to_a" else "task_b", obs)
+
+    # ------------------------------------------------------------------ tasks
+
+    def _task(self, obs: Observation) -> Twist2D:
+        c = self.config
+        duration = c.task_duration_s if self.phase == "task_a" else c.task_b_duration_s
+        if obs.t_s - self._phase_start_s >= duration:
+            self.current.task_ended_s = obs.t_s
+            self._enter("to_b" if self.phase == "task_a" and self.current.goal_b
+                        else "to_start", obs)
+            return self._hold(obs) if self.hold_reason else self._navigate(obs)
+        if self.car_x_b_m(self.current.car, obs.p_b_m) > c.station_exit_x_b_m:
+            self._finish("aborted: the car left the station during the task", obs)
+            return self._hold(obs)
+        goal = self.goal_w(obs.p_b_m)
+        return self._keep_station(obs, goal, self.goal_velocity_w(obs))
+
+    # ------------------------------------------------------------------ holding
+
+    def _must_stop(self, obs: Observation) -> bool:
+        lost = obs.position_sigma_m > self.config.max_position_sigma_m
+        stale = obs.touches_belt and not obs.belt_speed_fresh
+        if lost or stale:
+            if self.hold_reason != "safe_stop":
+                self._start_hold("safe_stop", obs)
+            self._healthy_since_s = None
+            return True
+        return False
+
+    def _start_hold(self, reason: str, obs: Observation) -> None:
+        if self.hold_reason == reason:
+            return
+        self.hold_reason = reason
+        self._hold_since_s = obs.t_s
+        self._healthy_since_s = None
+        self.current.events.append((obs.t_s, reason))
+        if reason == "blocked":
+            self.current.blocked += 1
+        else:
+            self.current.safe_stops += 1
+
+    def _release(self, obs: Observation) -> bool:
+        """Whether a hold ends now (and the leg is replanned)."""
+        c = self.config
+        if self.hold_reason == "safe_stop":
+            if self._healthy_since_s is None:
+                self._healthy_since_s = obs.t_s
+            if obs.t_s - self._healthy_since_s < c.recover_s:
+                return False
+        elif obs.t_s - self._hold_since_s < c.blocked_wait_s:
+            return False
+        self._hold_since_s = obs.t_s
+        reason, self.hold_reason = self.hold_reason, None
+        if self.phase in NAVIGATING and not self._replan(obs):
+            return False
+        self.current.events.append((obs.t_s, f"resume after {reason}"))
+        return True
+
+    def _hold(self, obs: Observation) -> Twist2D:
+        vx, vy = obs.floor_velocity_w
+        return Twist2D(float(vx), float(vy), 0.0).rotated(-obs.pose_w.theta)

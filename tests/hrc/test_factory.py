@@ -1,0 +1,87 @@
+"""The factory evaluation, short: one Goal-B iteration with belt stops and the worker."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from hrc.cli import main
+from hrc.experiments.factory import (
+    CSV_COLUMNS,
+    FactoryConfig,
+    FactorySpec,
+    factory_schedule,
+    run_factory,
+)
+
+STOPS = ((3.0, 4.0), (20.0, 8.0))        # one during the approach, one during the task
+
+
+@pytest.fixture(scope="module")
+def goal_b_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("factory")
+    spec = FactorySpec(iterations=1, goal_b_every=1, scripted_stops=STOPS)
+    return out, spec, run_factory(spec, out=out)
+
+
+def test_the_iteration_completes_through_belt_stops_without_collision(goal_b_run):
+    _, _, result = goal_b_run
+    metrics = result["metrics"]
+    assert metrics["completed"] == 1 and metrics["goal_b_iterations"] == 1
+    assert metrics["collisions"] == 0
+    assert metrics["belt_stops_during_approach"] >= 1
+    assert metrics["belt_stops_during_task"] >= 1
+    assert metrics["transitions"] >= 2 and metrics["transitions_without_line_update"] == 0
+
+
+def test_station_keeping_beside_the_moving_car_is_within_2_cm(goal_b_run):
+    _, _, result = goal_b_run
+    assert result["metrics"]["station_keeping_mean_deviation_m"] < 0.02
+
+
+def test_times_are_plausible_against_the_paper(goal_b_run):
+    _, _, result = goal_b_run
+    row = result["rows"][0]
+    task = FactoryConfig().executive
+    assert row["task_time_s"] > task.task_duration_s + task.task_b_duration_s
+    assert 5.0 < row["navigation_time_s"] < 80.0
+
+
+def test_outputs_are_written_and_a_rerun_loads_them(goal_b_run):
+    out, spec, _ = goal_b_run
+    with open(out / "iterations.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert tuple(rows[0]) == CSV_COLUMNS and rows[0]["outcome"] == "completed"
+    stored = json.loads((out / "factory.json").read_text())
+    assert stored["metrics"]["completed"] == 1
+    again = run_factory(spec, out=out)
+    assert again["stored"] and again["metrics"] == stored["metrics"]
+
+
+def test_random_belt_schedule_speeds_and_stops():
+    config = FactoryConfig(stops_per_hour=30.0)
+    schedule = factory_schedule(config, FactorySpec(), 3600.0, np.random.default_rng(3))
+    t = np.arange(0.0, 3600.0, 1.0)
+    speed = np.array([schedule.speed_at(x) for x in t])
+    running = speed[speed > 0.05]
+    assert running.mean() == pytest.approx(0.0789, abs=0.001)
+    assert 0.0005 < running.std() < 0.004
+    stops = [c for c in schedule.changes if c.speed_m_s == 0.0]
+    assert 15 <= len(stops) <= 50
+
+
+def test_overlapping_scripted_stops_are_one_clear_error(capsys):
+    code = main(["factory", "--belt-stop", "10:5", "--belt-stop", "12:5", "--out", "/tmp/x"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "scripted_stops" in err
+
+
+def test_a_bad_factory_config_is_one_clear_error(tmp_path, capsys):
+    bad = tmp_path / "factory.toml"
+    bad.write_text("[executive]\ntask_duration_s = -3.0\n")
+    code = main(["factory", "--factory-config", str(bad), "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "task_duration_s" in err
