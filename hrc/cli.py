@@ -185,11 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "Algorithm 1, fast and reversed belts, a stop and restart) and the holds; "
                     "write per-run JSON, figures and summary.md to --out. A rerun resumes: "
                     "runs already written with the same settings are not recomputed.")
-    summary.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
-                         help="output folder (default results)")
-    summary.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
-                         help="robot and world configuration")
-    summary.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    _add_folder_output(summary, "results")
     summary.set_defaults(run=_run_summary, render=_render_summary)
 
     _add_factory(commands)
@@ -206,6 +202,15 @@ def build_parser() -> argparse.ArgumentParser:
                       help="start from this file instead of the defaults")
     show.set_defaults(run=_run_config_show, render=str)
     return parser
+
+
+def _add_folder_output(p: argparse.ArgumentParser, default_out: str) -> None:
+    """--out, --config and --json of the commands that write a folder of results."""
+    p.add_argument("--out", type=Path, default=Path(default_out), metavar="DIR",
+                   help=f"output folder (default {default_out})")
+    p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
+                   help="robot, sensor and world configuration")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object")
 
 
 def _add_factory(commands: Any) -> None:
@@ -236,11 +241,7 @@ def _add_factory(commands: Any) -> None:
     factory.add_argument("--factory-config", type=Path, default=None, metavar="FILE.toml",
                          help="navigation, executive, worker and belt settings (see "
                               "hrc/experiments/factory.py, FactoryConfig)")
-    factory.add_argument("--out", type=Path, default=Path("results/factory"), metavar="DIR",
-                         help="output folder (default results/factory)")
-    factory.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
-                         help="robot, sensor and world configuration")
-    factory.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    _add_folder_output(factory, "results/factory")
     factory.set_defaults(run=_run_factory, render=_render_factory)
 
 

@@ -265,8 +265,8 @@ def refine_breaks(fits: RunFits, runs: list[tuple[int, int]]) -> list[tuple[int,
     runs = list(runs)
     for i in range(len(runs) - 1):
         (s_a, e_a), (s_b, e_b) = runs[i], runs[i + 1]
-        if s_b > e_a + 1 or e_a - s_a < 1 or e_b - s_b < 1:
-            continue
+        if s_b > e_a + 1 or e_a - s_a < 1 or e_b - s_b < 1 or e_b - s_a < 3:
+            continue            # not adjacent, or too few points for two lines of >= 2
         d_a = fits.residuals(fits.line(s_a, e_a), s_a, e_b) ** 2
         d_b = fits.residuals(fits.line(s_b, e_b), s_a, e_b) ** 2
         cost = d_a.cumsum() + (np.add.reduce(d_b) - d_b.cumsum())   # A takes the union's [:k + 1]

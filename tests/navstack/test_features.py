@@ -18,6 +18,7 @@ from navstack.features import (
     fit_line,
     line_covariance,
     merge,
+    refine_breaks,
     split,
 )
 from navstack.geometry import Pose2D, wrap_angle
@@ -223,3 +224,10 @@ def test_empty_scan_has_no_features():
     scan = LaserScan(0.0, 0, -2.0, 0.01, np.full(401, np.nan), 29.5)
     features = extract_features(scan, LASER.laser_mounts[0])
     assert features.lines == () and features.corners == ()
+
+
+def test_refine_breaks_leaves_a_three_point_union_alone():
+    # two 2-point runs sharing their middle point: no split keeps >= 2 points on each side
+    points = np.array([[0.0, 1.0], [0.5, 1.0], [0.5, 1.5]])
+    fits = RunFits(points)
+    assert refine_breaks(fits, [(0, 1), (1, 2)]) == [(0, 1), (1, 2)]
