@@ -40,7 +40,7 @@ def main() -> None:
     period = float(np.median(np.diff(t)))
     for k, name in enumerate(PHASES):
         mine = phase == k
-        if mine.any():
+        if mine.sum() * period >= 1.0:          # phases with at least 1 s of samples
             result[f"rtf_{name}"] = mine.sum() * period / per_cycle[mine].sum()
     report(result)
 

@@ -1,16 +1,19 @@
 """Global planning with OMPL (Sucan, Moll & Kavraki, 2012): sampling-based, for comparison.
 
 The robot's centre is planned in R^2 over the costmap's extent; a state is valid where the
-costmap is not lethal (the costmap already inflates obstacles by the inscribed radius), and
-OMPL checks motions between states at a resolution of about half a cell. RRT-Connect
-(Kuffner & LaValle, 2000) finds a path quickly; the path is then shortened by OMPL's
-simplifier. Unlike A* it does not weigh the inflation cost, so its paths pass closer to
-obstacles. OMPL is imported only when this planner is built: its bindings print leak reports
-at interpreter exit, and ordinary runs should stay clean.
+costmap is not lethal (the costmap already inflates obstacles for the robot) and, farther
+than ``endpoint_radius_m`` from the start and the goal, where its clearance is at least
+``clearance_m``; OMPL checks motions between states at a resolution of about half a cell.
+RRT-Connect (Kuffner & LaValle, 2000) finds a path quickly; the path is then shortened by
+OMPL's simplifier. Unlike A* it does not weigh the inflation cost, so without the clearance
+margin its shortened paths graze corners - which, when the corner is a car moving on the
+belt, leaves the local planner no room. OMPL is imported only when this planner is built:
+its bindings print leak reports at interpreter exit, and ordinary runs should stay clean.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +33,10 @@ class OmplConfig(StrictConfig):
     time_limit_s: float = param(1.0, gt=0.0, le=60.0, unit="s", doc="planning time budget")
     seed: int = param(1, ge=1, doc="OMPL's random seed, so a plan is reproducible")
     simplify: bool = param(True, doc="shorten the path with OMPL's simplifier")
+    clearance_m: float = param(0.15, ge=0.0, le=2.0, unit="m",
+                               doc="least clearance of a valid state away from the ends")
+    endpoint_radius_m: float = param(0.5, ge=0.0, le=5.0, unit="m",
+                                     doc="around the start and goal only non-lethal is asked")
 
 
 class OmplPlanner:
@@ -65,9 +72,16 @@ class OmplPlanner:
         space.setBounds(bounds)
         setup = geometric.SimpleSetup(space)
 
+        margin, near = self.config.clearance_m, self.config.endpoint_radius_m
+
         def valid(state) -> bool:
-            cell = costmap.cell_of((state[0], state[1]))
-            return costmap.contains(cell) and not costmap.lethal(cell)
+            point = (state[0], state[1])
+            cell = costmap.cell_of(point)
+            if not costmap.contains(cell) or costmap.lethal(cell):
+                return False
+            if min(math.dist(point, start), math.dist(point, goal)) <= near:
+                return True
+            return float(costmap.clearance[cell]) >= margin
 
         setup.setStateValidityChecker(valid)
         extent = float(np.max(upper - costmap.origin_m))

@@ -182,8 +182,9 @@ def test_a_car_that_would_leave_the_station_is_skipped_and_reported():
     assert first.navigation_time_s == 0.0
 
 
-def test_goal_b_iteration_goes_round_the_car():
-    executive = make_executive(goal_b_every=1)
+@pytest.mark.parametrize("planner", ["astar", "ompl"])
+def test_goal_b_iteration_goes_round_the_car(planner):
+    executive = make_executive(goal_b_every=1, planner=planner)
     script = run(executive, Script(), 110.0)
     order = phases_in_order(script)
     assert order[:6] == ["to_a", "task_a", "to_b", "task_b", "to_start", "wait"]
