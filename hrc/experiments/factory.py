@@ -23,15 +23,16 @@ import itertools
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TextIO
 
 import numpy as np
 
-from hrc.experiments.closed_loop import ClosedLoop, RunSpec, SimulationConfig, points_in_world
+from hrc.experiments.closed_loop import ClosedLoop, RunSpec, SimulationConfig
 from hrc.experiments.localizer import EkfLocalizer
-from hrc.experiments.sensing import straddle_windows
+from hrc.experiments.sensing import line_updates_per_transition
 from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz, fingerprint
 from hrc.layout import Layout, default_layout_path, load_layout
 from hrc.world.worker import ScriptedWorker, WorkerConfig
@@ -39,6 +40,7 @@ from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
 from navstack.executive import PHASES, Executive, ExecutiveConfig, Observation
 from navstack.geometry import Pose2D, Twist2D
+from navstack.map import StaticMap
 from navstack.planning.costmap import Costmap
 from navstack.planning.navigator import Navigator, NavigatorConfig, Obstacles
 from navstack.surface import SpeedChange, SpeedSchedule
@@ -133,7 +135,7 @@ class FactoryEnvironment:
     layout: Layout
     worker: ScriptedWorker | None
 
-    def static_map(self):
+    def static_map(self) -> StaticMap:
         return self.layout.static_map()
 
     def obstacle_segments_w(self, p_b_m: float) -> np.ndarray:
@@ -306,7 +308,7 @@ class FactoryRun:
         return len(iterations) >= self.spec.iterations and iterations[-1].outcome != "running" \
             and self.executive.phase == "wait"
 
-    def run(self, on_iteration=None) -> None:
+    def run(self, on_iteration: Callable[[FactoryRun], None] | None = None) -> None:
         """Simulate until the iterations are done or the horizon is reached;
         ``on_iteration(executive)`` is called each time one ends."""
         reported = 0
@@ -383,10 +385,7 @@ def _mean_sd(values: list[float]) -> dict:
 
 
 def transition_metrics(arrays: dict, footprint_r: np.ndarray, layout: Layout) -> dict:
-    corners = points_in_world(arrays["pose"], footprint_r)
-    windows = straddle_windows(arrays["t_s"], layout.belt.contains(corners))
-    updates = arrays.get("edge_update_t_s", np.zeros(0))
-    counts = [int(np.sum((updates >= a) & (updates <= b))) for a, b in windows]
+    windows, counts = line_updates_per_transition(arrays, layout.belt, footprint_r)
     return {
         "transitions": len(windows),
         "transitions_without_line_update": int(sum(c == 0 for c in counts)),

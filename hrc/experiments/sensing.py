@@ -115,21 +115,27 @@ def speed_metrics(log: dict, schedule: SpeedSchedule, spec: SensingSpec,
     }
 
 
+def line_updates_per_transition(log: dict, belt: Belt, footprint_r: np.ndarray
+                                ) -> tuple[list[tuple[float, float]], list[int]]:
+    """The transitions (time spans) and the belt-line updates within each."""
+    corners = points_in_world(log["pose"], footprint_r)
+    windows = straddle_windows(log["t_s"], belt.contains(corners))
+    updates_t = log.get("edge_update_t_s", np.zeros(0))
+    return windows, [int(np.sum((updates_t >= a) & (updates_t <= b))) for a, b in windows]
+
+
 def edge_metrics(log: dict, surface: Surface, geometry_footprint: np.ndarray,
                  spec: SensingSpec) -> dict:
     belt = surface.belts[0]
-    corners = points_in_world(log["pose"], geometry_footprint)
-    windows = straddle_windows(log["t_s"], belt.contains(corners))
-    updates_t = log.get("edge_update_t_s", np.zeros(0))
+    windows, counts = line_updates_per_transition(log, belt, geometry_footprint)
     estimated = estimated_edges_in_truth_frame(log, spec)
     truth = true_edges_y_m(belt)
-    counts, errors, crossed_edges = [], [], set()
-    for start, end in windows:
-        counts.append(int(np.sum((updates_t >= start) & (updates_t <= end))))
+    errors, crossed_edges = [], set()
+    for (_, end), count in zip(windows, counts, strict=True):
         centre_y = belt.to_belt_frame(log["pose"][np.searchsorted(log["t_s"], end), :2])[1]
         crossed = int(np.argmin(np.abs(truth - centre_y)))
         tick = min(np.searchsorted(log["sense_t_s"], end), len(log["sense_t_s"]) - 1)
-        if counts[-1]:
+        if count:
             errors.append(abs(float(estimated[tick, crossed] - truth[crossed])))
             crossed_edges.add(crossed)
     seen = sorted(crossed_edges)
