@@ -76,7 +76,7 @@ def select_setpoints(wheel_velocities_r: ArrayLike, current_steer_rad: ArrayLike
     """
     v = np.asarray(wheel_velocities_r, dtype=float).reshape(-1, 2)
     phi = np.arctan2(v[:, 1], v[:, 0]).tolist()      # numpy's arctan2: it rounds unlike math's
-    current_rad, last_rad = (_per_wheel(a, len(phi)) for a in (current_steer_rad, last_target_rad))
+    current_rad, last_rad = (per_wheel(a, len(phi)) for a in (current_steer_rad, last_target_rad))
     steer, rate = [], []
     for (vx, vy), phi_i, current, last in zip(v.tolist(), phi, current_rad, last_rad,
                                               strict=True):
@@ -99,7 +99,7 @@ def select_setpoints(wheel_velocities_r: ArrayLike, current_steer_rad: ArrayLike
     return WheelSetpoints(np.array(steer), np.array(rate))
 
 
-def _per_wheel(values: ArrayLike, wheels: int) -> list[float]:
+def per_wheel(values: ArrayLike, wheels: int) -> list[float]:
     """Values given per wheel (or one for all) as a list of floats, one per wheel."""
     array = np.asarray(values, dtype=float)
     return (array if array.shape == (wheels,) else np.broadcast_to(array, (wheels,))).tolist()

@@ -248,22 +248,18 @@ class BeltEkf:
             self._mapped_lines_cache = _MappedLines.of(segments, moving, self.belt_direction_w)
         return self._mapped_lines_cache
 
-    def _best(self, innovations: FloatArray, H: FloatArray, R: FloatArray,
-              acceptable: np.ndarray) -> tuple[int, float] | None:
+    def _best(self, innovations: FloatArray, H: FloatArray,
+              R: FloatArray) -> tuple[int, float] | None:
         """(index, d^2) of the candidate with the smallest Mahalanobis distance in the gate.
 
-        d^2 = nu_k^T S_k^-1 nu_k with S_k = H_k P H_k^T + R, for the acceptable candidates only.
+        d^2 = nu_k^T S_k^-1 nu_k with S_k = H_k P H_k^T + R.
         """
-        rows = np.flatnonzero(acceptable)
-        if len(rows) == 0:
-            return None
-        H_rows, nu = H[rows], innovations[rows]
-        S = np.einsum("kij,jl,kml->kim", H_rows, self.P, H_rows) + R
-        d2 = np.einsum("ki,kij,kj->k", nu, np.linalg.inv(S), nu)
+        S = np.einsum("kij,jl,kml->kim", H, self.P, H) + R
+        d2 = np.einsum("ki,kij,kj->k", innovations, np.linalg.inv(S), innovations)
         best = int(np.argmin(d2))
         if not d2[best] < self.config.gate_chi2:
             return None
-        return int(rows[best]), float(d2[best])
+        return best, float(d2[best])
 
     def update_line(self, alpha_rad: float, rho_m: float, cov: ArrayLike,
                     endpoints_r: ArrayLike) -> Association | None:
@@ -334,7 +330,7 @@ class BeltEkf:
         H[:, :, 2] = rel @ d_rot_t.T
         H[:, :, 3] = np.where(moving[:, None], rot_t @ self.belt_direction_w, 0.0)
         R = np.asarray(cov, dtype=float)
-        best = self._best(innovations, H, R, np.ones(len(corners), dtype=bool))
+        best = self._best(innovations, H, R)
         if best is None:
             return None
         k, d2 = best

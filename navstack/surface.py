@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from navstack.errors import ConfigError
-from navstack.geometry import FloatArray, Pose2D, rotate
+from navstack.geometry import FloatArray, Pose2D
 
 
 @dataclass(frozen=True)
@@ -82,12 +82,9 @@ class SpeedSchedule:
         return cls(speed_m_s, (SpeedChange(stop_at_s, 0.0, stop_ramp_s),
                                SpeedChange(restart_at_s, speed_m_s, start_ramp_s)))
 
-    def _knots(self) -> list[tuple[float, float]]:
-        """(t, speed) corners of the piecewise-linear profile, in time order."""
-        return list(self._knot_tuple)
-
     @cached_property
-    def _knot_tuple(self) -> tuple[tuple[float, float], ...]:
+    def _knots(self) -> tuple[tuple[float, float], ...]:
+        """(t, speed) corners of the piecewise-linear profile, in time order."""
         knots, speed = [], self.initial_speed_m_s
         for change in self.changes:
             knots += [(change.t_s, speed), (change.t_s + change.ramp_s, change.speed_m_s)]
@@ -96,7 +93,7 @@ class SpeedSchedule:
 
     def speed_at(self, t_s: float) -> float:
         """Signed belt speed in m/s along the direction of travel at time t_s."""
-        knots = self._knot_tuple
+        knots = self._knots
         if not knots or t_s < knots[0][0]:
             return self.initial_speed_m_s
         for (t0, v0), (t1, v1) in itertools.pairwise(knots):
@@ -106,7 +103,7 @@ class SpeedSchedule:
 
     def distance_at(self, t_s: float) -> float:
         """Signed distance (m) the belt has travelled from t = 0 to t_s: the exact integral."""
-        inner = [(t, v) for t, v in self._knots() if 0.0 < t <= t_s]
+        inner = [(t, v) for t, v in self._knots if 0.0 < t <= t_s]
         points = [(0.0, self.speed_at(0.0)), *inner, (t_s, self.speed_at(t_s))]
         return sum(0.5 * (va + vb) * (tb - ta)
                    for (ta, va), (tb, vb) in itertools.pairwise(points))
@@ -155,24 +152,23 @@ class Belt:
 
     def fraction_of_segments_on(self, centers_w: ArrayLike, directions_w: ArrayLike,
                                 length_m: float) -> FloatArray:
-        """Exact fraction (0-1) of each segment of ``length_m`` that lies on this belt.
-
-        Along a segment p(s) = c + s d, s in [-L/2, L/2], each belt-frame coordinate is linear
-        in s, so the part on the belt is an interval: the intersection of
-        ``0 <= y_B(s) <= width``, ``start <= x_B(s) <= end`` and the segment itself.
-        """
-        c_b = self.to_belt_frame(centers_w)
-        d_b = rotate(np.asarray(directions_w, dtype=float), -self.frame_w.theta)
-        half = 0.5 * length_m
-        # x_B and y_B at once: columns (x, y) against (start, end) and (0, width)
-        lo, hi = _solve_interval(c_b, d_b, self._low_xy, self._high_xy)
-        lo = np.maximum(np.maximum(lo[..., 1], lo[..., 0]), -half)
-        hi = np.minimum(np.minimum(hi[..., 1], hi[..., 0]), half)
-        return np.minimum(np.maximum(hi - lo, 0.0), length_m) / length_m
+        """:meth:`fraction_of_segment_on` of every segment (centres (..., 2)): shape (...)."""
+        centers = np.asarray(centers_w, dtype=float)
+        directions = np.broadcast_to(np.asarray(directions_w, dtype=float), centers.shape)
+        fractions = [self.fraction_of_segment_on(c, d, length_m) for c, d
+                     in zip(centers.reshape(-1, 2).tolist(), directions.reshape(-1, 2).tolist(),
+                            strict=True)]
+        return np.array(fractions).reshape(centers.shape[:-1])
 
     def fraction_of_segment_on(self, center_w: Sequence[float], direction_w: Sequence[float],
                                length_m: float) -> float:
-        """:meth:`fraction_of_segments_on` of one segment in plain floats (for inner loops)."""
+        """Exact fraction (0-1) of a segment of ``length_m`` (> 0) that lies on this belt.
+
+        Along the segment p(s) = c + s d, s in [-L/2, L/2], each belt-frame coordinate is linear
+        in s, so the part on the belt is an interval: the intersection of
+        ``0 <= y_B(s) <= width``, ``start <= x_B(s) <= end`` and the segment itself. Plain
+        floats: it runs for every tyre at every physics substep.
+        """
         origin_x, origin_y, c, s = self._frame_floats        # rotation by -theta into B
         x, y = center_w[0] - origin_x, center_w[1] - origin_y
         dx, dy = direction_w
@@ -210,14 +206,6 @@ class Belt:
         f = self.frame_w
         return f.x, f.y, math.cos(-f.theta), math.sin(-f.theta)
 
-    @cached_property
-    def _low_xy(self) -> FloatArray:
-        return np.array([self.start_m, 0.0])
-
-    @cached_property
-    def _high_xy(self) -> FloatArray:
-        return np.array([self.end_m, self.width_m])
-
     def velocity_w(self, t_s: float) -> FloatArray:
         """Velocity of the belt surface in W, m/s."""
         return self.speed.speed_at(t_s) * self.direction_w
@@ -229,20 +217,8 @@ class Belt:
         return alpha, beta
 
 
-def _solve_interval(a0: FloatArray, da: FloatArray, low: ArrayLike,
-                    high: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """The interval of s with ``low <= a0 + s da <= high`` (empty: lo > hi; all: +-inf)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s1, s2 = (low - a0) / da, (high - a0) / da
-    moving = np.abs(da) > 1e-12
-    inside = (a0 >= low) & (a0 <= high)
-    unbounded = np.where(inside, np.inf, -np.inf)      # hi of a still coordinate; lo = -hi
-    return (np.where(moving, np.minimum(s1, s2), -unbounded),
-            np.where(moving, np.maximum(s1, s2), unbounded))
-
-
 def _solve_interval_1d(a0: float, da: float, low: float, high: float) -> tuple[float, float]:
-    """:func:`_solve_interval` of one coordinate in plain floats."""
+    """The interval of s with ``low <= a0 + s da <= high`` (empty: lo > hi; all: +-inf)."""
     if abs(da) > 1e-12:
         s1, s2 = (low - a0) / da, (high - a0) / da
         return (s1, s2) if s1 <= s2 else (s2, s1)
@@ -290,20 +266,16 @@ class Surface:
         centers = np.asarray(centers_w, dtype=float)
         if length_m <= 0.0:
             return self.velocity_at(centers, t_s)
-        velocity = np.zeros(centers.shape)
-        for belt in self.belts:
-            fraction = belt.fraction_of_segments_on(centers, directions_w, length_m)
-            velocity += fraction[..., None] * belt.velocity_w(t_s)
-        return velocity
+        directions = np.broadcast_to(np.asarray(directions_w, dtype=float), centers.shape)
+        velocities = self.mean_velocities_along(centers.reshape(-1, 2).tolist(),
+                                                directions.reshape(-1, 2).tolist(), length_m, t_s)
+        return np.array(velocities).reshape(centers.shape)
 
     def mean_velocities_along(self, centers_w: Sequence[Sequence[float]],
                               directions_w: Sequence[Sequence[float]], length_m: float,
                               t_s: float) -> list[tuple[float, float]]:
-        """:meth:`mean_velocity_along` of a few segments in plain floats, (x, y) per segment.
-
-        For inner loops over a handful of points (four tyres, every physics substep), where
-        numpy's cost per call outweighs the arithmetic.
-        """
+        """:meth:`mean_velocity_along` in plain floats, (x, y) per segment: for inner loops
+        over a handful of points (four tyres, every physics substep)."""
         if length_m <= 0.0:
             return self.velocities_at(centers_w, t_s)
         belts = self._belt_velocities(t_s)

@@ -16,7 +16,7 @@ import numpy as np
 
 from navstack.config import StrictConfig, param
 from navstack.geometry import FloatArray, wrap_angle, wrap_scalar
-from navstack.kinematics import WheelStates
+from navstack.kinematics import WheelStates, per_wheel
 
 
 @dataclass(frozen=True)
@@ -29,10 +29,10 @@ class ActuatorConfig(StrictConfig):
     drive_encoder_noise_rad_s: float = param(0.005, ge=0.0, unit="rad/s")
 
 
-def first_order_step(value: FloatArray, target: FloatArray, time_constant_s: float,
-                     dt_s: float) -> FloatArray:
-    """Exact discrete step of ``dy/dt = (u - y) / tau`` with u held over dt."""
-    return value + (target - value) * (1.0 - math.exp(-dt_s / time_constant_s))
+def first_order_gain(time_constant_s: float, dt_s: float) -> float:
+    """g of the exact discrete step of ``dy/dt = (u - y) / tau`` with u held over dt:
+    y <- y + (u - y) g, g = 1 - exp(-dt / tau)."""
+    return 1.0 - math.exp(-dt_s / time_constant_s)
 
 
 class WheelActuators:
@@ -49,14 +49,15 @@ class WheelActuators:
     def step(self, steer_rate_cmd: FloatArray, drive_rate_cmd: FloatArray, dt_s: float) -> None:
         c = self.config
         max_rate = self.max_steer_rate_rad_s
-        steer_gain = 1.0 - math.exp(-dt_s / c.steer_time_constant_s)   # first_order_step
-        drive_gain = 1.0 - math.exp(-dt_s / c.drive_time_constant_s)
+        steer_gain = first_order_gain(c.steer_time_constant_s, dt_s)
+        drive_gain = first_order_gain(c.drive_time_constant_s, dt_s)
         max_change = c.max_drive_accel_rad_s2 * dt_s
+        wheels = len(self.steer_rad)
         steer, rate, drive = [], [], []
         for psi, psi_dot, theta_dot, rate_cmd, drive_cmd in zip(
                 self.steer_rad.tolist(), self.steer_rate_rad_s.tolist(),
-                self.drive_rate_rad_s.tolist(), self._per_wheel(steer_rate_cmd),
-                self._per_wheel(drive_rate_cmd), strict=True):
+                self.drive_rate_rad_s.tolist(), per_wheel(steer_rate_cmd, wheels),
+                per_wheel(drive_rate_cmd, wheels), strict=True):
             rate_cmd = min(max(rate_cmd, -max_rate), max_rate)
             psi_dot = psi_dot + (rate_cmd - psi_dot) * steer_gain
             rate.append(psi_dot)
@@ -66,12 +67,6 @@ class WheelActuators:
         self.steer_rate_rad_s = np.array(rate)
         self.steer_rad = np.array(steer)
         self.drive_rate_rad_s = np.array(drive)
-
-    def _per_wheel(self, command: FloatArray) -> list[float]:
-        """A command (one per wheel, or one for all) as floats, one per wheel."""
-        values = np.asarray(command, dtype=float)
-        shape = self.steer_rad.shape
-        return (values if values.shape == shape else np.broadcast_to(values, shape)).tolist()
 
     def measure(self, rng: np.random.Generator) -> WheelStates:
         """Encoder readings: noisy, the steering angle quantised."""

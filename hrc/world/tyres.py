@@ -38,16 +38,15 @@ class TyreConfig(StrictConfig):
 
 def tyre_forces(slip_w: FloatArray, normal_load_n: FloatArray, config: TyreConfig) -> FloatArray:
     """Horizontal contact force (N, in W) on the chassis at each wheel, shape (N, 2)."""
-    force = -config.slip_stiffness_n_s_m * np.asarray(slip_w, dtype=float)
-    magnitude = np.linalg.norm(force, axis=1)
-    limit = config.friction_coefficient * np.asarray(normal_load_n, dtype=float)
-    scale = np.where(magnitude > limit, limit / np.maximum(magnitude, 1e-12), 1.0)
-    return force * scale[:, None]
+    slip = np.asarray(slip_w, dtype=float).reshape(-1, 2).tolist()
+    loads = np.broadcast_to(np.asarray(normal_load_n, dtype=float), (len(slip),)).tolist()
+    return np.array([tyre_force(sx, sy, load, config) for (sx, sy), load
+                     in zip(slip, loads, strict=True)]).reshape(-1, 2)
 
 
 def tyre_force(slip_x: float, slip_y: float, normal_load_n: float,
                config: TyreConfig) -> tuple[float, float]:
-    """:func:`tyre_forces` of one wheel in plain floats (the world's substeps): (F_x, F_y)."""
+    """The force law above for one wheel in plain floats (the world's substeps): (F_x, F_y)."""
     fx = -config.slip_stiffness_n_s_m * slip_x
     fy = -config.slip_stiffness_n_s_m * slip_y
     magnitude = math.sqrt(fx * fx + fy * fy)

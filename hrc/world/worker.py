@@ -64,7 +64,6 @@ class ScriptedWorker:
         self.position_w = self._waypoint_w(0, 0.0)
         self.dwell_left_s = self._dwell()
         self.waited_s = 0.0
-        self.walked_m = 0.0
 
     def _dwell(self) -> float:
         return float(self.rng.uniform(self.config.dwell_min_s, self.config.dwell_max_s))
@@ -99,7 +98,6 @@ class ScriptedWorker:
             return
         self.waited_s = 0.0
         self.position_w = self.position_w + move
-        self.walked_m += float(np.hypot(*move))
 
     def gap_m(self, footprint_w: FloatArray, position_w: FloatArray | None = None) -> float:
         """Gap (m) between a footprint and the worker's disc (< 0: they overlap)."""
