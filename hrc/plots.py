@@ -220,9 +220,9 @@ def plot_factory(result: dict, out: str | Path) -> None:
         plot_factory_trajectory(run, arrays, goal_b[0], out / "fig9_goal_b.png")
 
 
-def _iteration_span(arrays: dict, iteration) -> np.ndarray:
-    t = arrays["t_s"]
-    return (t >= iteration.depart_s) & (t <= iteration.returned_s)
+def _iteration_span(t_s: np.ndarray, iteration) -> np.ndarray:
+    """Which of the times ``t_s`` fall between leaving Start and coming back."""
+    return (t_s >= iteration.depart_s) & (t_s <= iteration.returned_s)
 
 
 def plot_factory_trajectory(run, arrays: dict, iteration, path: str | Path) -> None:
@@ -238,7 +238,7 @@ def plot_factory_trajectory(run, arrays: dict, iteration, path: str | Path) -> N
         ax.plot(*wall.points.T, color="k", lw=3)
     for box in layout.boxes:
         ax.fill(*box.corners_w.T, color="0.5", alpha=0.6)
-    span = _iteration_span(arrays, iteration)
+    span = _iteration_span(arrays["t_s"], iteration)
     poses = arrays["pose"][span]
     t = arrays["t_s"][span]
     control_t = arrays["factory_t_s"]
@@ -260,9 +260,8 @@ def plot_factory_trajectory(run, arrays: dict, iteration, path: str | Path) -> N
         robot = points_in_world(arrays["pose"][i][None], footprint)[0]
         ax.fill(robot[:, 0], robot[:, 1], fill=False, ec="k", lw=0.8)
         ax.annotate(f"{ts - iteration.depart_s:.0f} s", robot.mean(axis=0), fontsize=7)
-    check_t = arrays["factory_check_t_s"]
-    worker = arrays["factory_worker_xy_w"][(check_t >= iteration.depart_s)
-                                           & (check_t <= iteration.returned_s)]
+    worker = arrays["factory_worker_xy_w"][_iteration_span(arrays["factory_check_t_s"],
+                                                           iteration)]
     if np.isfinite(worker).any():
         ax.plot(worker[:, 0], worker[:, 1], color="tab:pink", lw=0.8, label="worker")
     ax.set_aspect("equal")
@@ -280,7 +279,7 @@ def plot_factory_trajectory(run, arrays: dict, iteration, path: str | Path) -> N
 def plot_factory_velocity(arrays: dict, iteration, path: str | Path) -> None:
     """Commanded and measured velocity in W over one iteration (Fig. 8b)."""
     t = arrays["factory_t_s"]
-    span = (t >= iteration.depart_s) & (t <= iteration.returned_s)
+    span = _iteration_span(t, iteration)
     tau = t[span] - iteration.depart_s
     command, measured = arrays["factory_command_w"][span], arrays["factory_measured_w"][span]
     fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
