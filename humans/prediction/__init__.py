@@ -1,0 +1,5 @@
+"""Human motion predictors, registered by name (see :mod:`humans.prediction.base`).
+
+Importing the package registers every built-in predictor: ``cv``, ``goal``, ``sequence`` and
+``mps``.
+"""
