@@ -201,7 +201,109 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
                       help="start from this file instead of the defaults")
     show.set_defaults(run=_run_config_show, render=str)
+    _add_predict(commands)
+    _add_humans(commands)
     return parser
+
+
+def _horizons(text: str) -> tuple[float, ...]:
+    parse = _number("horizon", "s", low=0, high=10, low_open=True)
+    values = tuple(parse(part) for part in text.split(",") if part.strip())
+    if not values:
+        raise argparse.ArgumentTypeError(f"expected horizons in s like 1,2,3,5, got {text!r}")
+    return values
+
+
+def _add_human_data(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data", type=Path, default=None, metavar="PATH",
+                   help="recorded walks: a file or folder in any supported format (CITR CSV, "
+                        "Vicon CSV or ROS1 bag, or a plain CSV agent_id,t_s,x_m,y_m; default: "
+                        "the project's data/humans)")
+    p.add_argument("--layout", type=Path, default=None, metavar="FILE.toml",
+                   help="workstation layout whose [[human_goals]] the walks are retargeted "
+                        "onto (default data/layouts/workstation.toml)")
+    p.add_argument("--seed", type=_count("seed", 0, 2**31 - 1), default=0, metavar="N",
+                   help="seed of the split, the task sequences and the dwells (default 0)")
+
+
+def _add_predict(commands: Any) -> None:
+    predict = commands.add_parser("predict", help="human motion prediction")
+    predict_commands = predict.add_subparsers(dest="predict_command", required=True,
+                                              parser_class=_Parser)
+    evaluate = predict_commands.add_parser(
+        "evaluate", help="held-out displacement errors of the predictors (cv, goal, "
+                         "sequence, mps)",
+        description="Split the recorded walks by trajectory into train / validation / test, "
+                    "retarget each part onto the workstation's four human goals as task "
+                    "episodes of 8 motions (as in the paper), fit every predictor on train "
+                    "(MPS learns its per-horizon weights on validation) and report, on test, "
+                    "the average and final displacement errors (ADE, FDE in m) at each "
+                    "horizon, and the goal-classification accuracy against the fraction of "
+                    "the walk observed. Writes predict.json to --out.")
+    evaluate.add_argument("--predictor", default="all", metavar="NAME|all",
+                          help="one registered predictor (cv, goal, sequence, mps) or all "
+                               "(default)")
+    evaluate.add_argument("--horizons", type=_horizons, default=(1.0, 2.0, 3.0, 5.0),
+                          metavar="S,S,...", help="look-ahead horizons in s, at most 10 "
+                                                  "(default 1,2,3,5)")
+    _add_human_data(evaluate)
+    evaluate.add_argument("--out", type=Path, default=Path("results/predict"), metavar="DIR",
+                          help="output folder (default results/predict)")
+    evaluate.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    evaluate.set_defaults(run=_run_predict_evaluate, render=_render_predict)
+
+
+def _add_humans(commands: Any) -> None:
+    humans = commands.add_parser("humans", help="recorded human walks and their playback")
+    humans_commands = humans.add_subparsers(dest="humans_command", required=True,
+                                            parser_class=_Parser)
+    playback = humans_commands.add_parser(
+        "playback", help="replay recorded walks in the workstation; compare walking speeds",
+        description="Build the motion library (every goal-directed recorded walk retargeted "
+                    "onto every pair of the workstation's human goals), play back --trials "
+                    "seeded task sequences of 8 motions with the playback person, and compare "
+                    "the walking-speed distribution of the playback with the recordings', per "
+                    "data set. Writes playback.json and fig_playback.png to --out.")
+    playback.add_argument("--trials", type=_count("trials", 1, 10_000), default=20,
+                          metavar="N", help="task sequences to play (default 20)")
+    _add_human_data(playback)
+    playback.add_argument("--out", type=Path, default=Path("results/playback"), metavar="DIR",
+                          help="output folder (default results/playback)")
+    playback.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    playback.set_defaults(run=_run_playback, render=_render_playback)
+
+
+def _run_predict_evaluate(args: argparse.Namespace) -> dict[str, Any]:
+    from dataclasses import replace
+
+    from hrc.experiments.prediction import resolve_predictors, run_predict_evaluate
+    from humans.evaluation import EvaluationConfig
+
+    config = replace(EvaluationConfig(), horizons_s=args.horizons)
+    metrics = run_predict_evaluate(resolve_predictors(args.predictor), config, args.seed,
+                                   args.data, args.layout, args.out)
+    _plots().plot_prediction(metrics, args.out / "fig_prediction.png")
+    return metrics
+
+
+def _render_predict(metrics: dict[str, Any]) -> str:
+    from hrc.experiments.prediction import render_predict
+
+    return render_predict(metrics)
+
+
+def _run_playback(args: argparse.Namespace) -> dict[str, Any]:
+    from hrc.experiments.playback import run_playback
+
+    result = run_playback(args.trials, args.seed, args.data, args.layout, args.out)
+    _plots().plot_playback(result, args.out / "fig_playback.png")
+    return result["metrics"]
+
+
+def _render_playback(metrics: dict[str, Any]) -> str:
+    from hrc.experiments.playback import render_playback
+
+    return render_playback(metrics)
 
 
 def _add_folder_output(p: argparse.ArgumentParser, default_out: str) -> None:

@@ -1,5 +1,6 @@
 """Errors the command line turns into one clear line and exit code 2."""
 
+from humans.errors import HumansError
 from navstack.errors import ConfigError, NavstackError
 
 
@@ -7,4 +8,4 @@ class UserError(Exception):
     """Bad input from the user: a value, a file or a combination of options."""
 
 
-USER_ERRORS = (UserError, ConfigError, NavstackError)
+USER_ERRORS = (UserError, ConfigError, NavstackError, HumansError)

@@ -44,12 +44,14 @@ def atomic_write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
 
 @cache
 def code_digest() -> str:
-    """Digest of the simulator's and the robot software's source: new code, new results."""
+    """Digest of the simulator's, the human models' and the robot software's source: new
+    code, new results."""
     import hrc
+    import humans
     import navstack
 
     digest = hashlib.sha256()
-    for package in (hrc, navstack):
+    for package in (hrc, humans, navstack):
         root = Path(package.__file__).parent
         for path in sorted(root.rglob("*.py")):
             digest.update(path.read_bytes())

@@ -291,3 +291,62 @@ def plot_factory_velocity(arrays: dict, iteration, path: str | Path) -> None:
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel(f"time since leaving Start (s), iteration {iteration.number}")
     _save(fig, path)
+
+
+def plot_prediction(metrics: dict, path: str | Path) -> None:
+    """ADE and FDE against the horizon for each predictor; goal accuracy against the
+    fraction of the walk observed."""
+    horizons = np.asarray(metrics["horizons_s"], float)
+    keys = [f"{h:g}" for h in horizons]
+    fig, (ax_ade, ax_fde, ax_goal) = plt.subplots(1, 3, figsize=(13, 4))
+    for name, errors in metrics["predictors"].items():
+        for ax, field in ((ax_ade, "ade_m"), (ax_fde, "fde_m")):
+            values = [np.nan if errors[field][k] is None else errors[field][k] for k in keys]
+            ax.plot(horizons, values, marker="o", label=name)
+    for ax, title in ((ax_ade, "average displacement error"),
+                      (ax_fde, "final displacement error")):
+        ax.set(xlabel="horizon (s)", ylabel="error (m)", title=title)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fractions = [float(f) for f in metrics["goal_accuracy"]]
+    ax_goal.plot(fractions, list(metrics["goal_accuracy"].values()), marker="o",
+                 color="tab:green")
+    ax_goal.axhline(1.0 / max(1, metrics.get("n_goals", 4) - 1), color="0.6", ls="--",
+                    label="chance (uniform over the other goals)")
+    ax_goal.set(xlabel="fraction of the walk observed", ylabel="accuracy", ylim=(0, 1.05),
+                title=f"goal classification ({metrics['goal_classifier']})")
+    ax_goal.grid(alpha=0.3)
+    ax_goal.legend(fontsize=8)
+    fig.suptitle(f"held-out test: {metrics['n_test_trajectories']} recorded walks, "
+                 f"{metrics['n_test_episodes']} task episodes")
+    _save(fig, path)
+
+
+def plot_playback(result: dict, path: str | Path) -> None:
+    """Top-down paths of the played trials over the workstation, and the walking-speed
+    histograms of recordings and playback per data set."""
+    layout, metrics = result["layout"], result["metrics"]
+    fig, (ax_map, ax_speed) = plt.subplots(1, 2, figsize=(12, 5))
+    for box in layout.boxes:
+        ax_map.fill(*box.corners_w.T, color="0.8")
+    for wall in layout.walls:
+        ax_map.plot(*np.asarray(wall.points).T, color="0.3", lw=2)
+    ax_map.fill(*layout.belt_polygon_w().T, color="tab:orange", alpha=0.15, label="belt")
+    for positions in result["paths"][:5]:
+        ax_map.plot(*positions.T, lw=0.8, alpha=0.8)
+    goals = np.array([g.position_w for g in layout.human_goals])
+    ax_map.scatter(*goals.T, marker="*", s=150, color="k", zorder=5, label="human goals")
+    ax_map.set(xlim=(-3.5, 3.5), ylim=(-5.5, 1.5), aspect="equal", xlabel="x_W (m)",
+               ylabel="y_W (m)", title="played trials (first 5)")
+    ax_map.legend(fontsize=8, loc="lower right")
+    bins = np.linspace(0.0, 2.5, 26)
+    for name in result["recorded"]:
+        ax_speed.hist(result["recorded"][name], bins=bins, density=True, alpha=0.4,
+                      label=f"{name} recorded")
+        if name in result["played"]:
+            ax_speed.hist(result["played"][name], bins=bins, density=True, histtype="step",
+                          lw=2, label=f"{name} playback")
+    ax_speed.set(xlabel="walk speed, path / duration (m/s)", ylabel="density",
+                 title=f"{metrics['trials']} trials of {metrics['motions_per_trial']} motions")
+    ax_speed.legend(fontsize=8)
+    _save(fig, path)

@@ -39,6 +39,7 @@ class Walk:
     end_goal: int
     depart_s: float
     arrive_s: float
+    source: str = ""          # the recording the walk replays, if it replays one
 
     @property
     def duration_s(self) -> float:

@@ -274,9 +274,11 @@ class TaskConfig(StrictConfig):
 
     motions_per_trial: int = param(8, ge=1, le=1000,
                                    doc="walks per trial (eight in the paper)")
-    dwell_min_s: float = param(4.0, ge=0.0, le=3600.0, unit="s",
+    # 9 dwells of 15 s on average and 8 walks of about 3 s: a trial of about 160 s, the
+    # paper's human task time (160.3 s beside the freely moving robot)
+    dwell_min_s: float = param(8.0, ge=0.0, le=3600.0, unit="s",
                                doc="shortest work at a goal")
-    dwell_max_s: float = param(12.0, ge=0.0, le=3600.0, unit="s",
+    dwell_max_s: float = param(22.0, ge=0.0, le=3600.0, unit="s",
                                doc="longest work at a goal")
     rate_hz: float = param(10.0, gt=0.0, le=1000.0, unit="Hz",
                            doc="sampling rate of the episode's trace")
@@ -362,7 +364,7 @@ def make_episode(library: MotionLibrary, config: TaskConfig, rng: np.random.Gene
         motion = library.sample(a, b, rng)
         arrive_s = _dwell_end(t_s, motion.duration_s, config, rng)
         depart_s = arrive_s - motion.duration_s
-        walks.append(Walk(a, b, depart_s, arrive_s))
+        walks.append(Walk(a, b, depart_s, arrive_s, motion.source))
         knots_t.append(motion.t_s + depart_s)
         knots_xy.append(motion.xy_m)
         t_s = arrive_s

@@ -237,7 +237,7 @@ def test_library_accepts_layout_goals_and_rejects_coincident_goals():
 
 def test_task_config_validates():
     config = TaskConfig()
-    assert (config.motions_per_trial, config.dwell_min_s, config.dwell_max_s) == (8, 4.0, 12.0)
+    assert (config.motions_per_trial, config.dwell_min_s, config.dwell_max_s) == (8, 8.0, 22.0)
     with pytest.raises(ConfigError, match="dwell_max_s"):
         TaskConfig(dwell_min_s=5.0, dwell_max_s=4.0)
     with pytest.raises(ConfigError, match="task_order"):
@@ -295,7 +295,8 @@ def test_make_episode_walks_dwells_and_trace(seed):
     ends = [w.depart_s for w in walks] + [trace.t_s[-1]]
     starts = [0.0] + [w.arrive_s for w in walks]
     dwells = np.subtract(ends, starts)
-    assert dwells.min() >= 4.0 - 1e-9 and dwells.max() <= 12.0 + 1e-9
+    assert dwells.min() >= config.dwell_min_s - 1e-9
+    assert dwells.max() <= config.dwell_max_s + 1e-9
     for walk in walks:
         arrive = trace.position_at(walk.arrive_s)[0]
         assert np.hypot(*(arrive - GOALS[walk.end_goal].xy_m)) < 1e-3
@@ -315,5 +316,5 @@ def test_make_episode_dwells_are_spread_over_their_range():
         episode, _ = _episode(seed)
         dwells += [b.depart_s - a.arrive_s for a, b in pairwise(episode.walks)]
     dwells = np.array(dwells)
-    assert dwells.mean() == pytest.approx(8.0, abs=0.5)
-    assert dwells.min() < 4.6 and dwells.max() > 11.4
+    assert dwells.mean() == pytest.approx(15.0, abs=0.8)
+    assert dwells.min() < 9.0 and dwells.max() > 21.0
