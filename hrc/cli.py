@@ -247,9 +247,7 @@ def _add_predict(commands: Any) -> None:
                           metavar="S,S,...", help="look-ahead horizons in s, at most 10 "
                                                   "(default 1,2,3,5)")
     _add_human_data(evaluate)
-    evaluate.add_argument("--out", type=Path, default=Path("results/predict"), metavar="DIR",
-                          help="output folder (default results/predict)")
-    evaluate.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    _add_folder_output(evaluate, "results/predict", robot_config=False)
     evaluate.set_defaults(run=_run_predict_evaluate, render=_render_predict)
 
 
@@ -267,9 +265,7 @@ def _add_humans(commands: Any) -> None:
     playback.add_argument("--trials", type=_count("trials", 1, 10_000), default=20,
                           metavar="N", help="task sequences to play (default 20)")
     _add_human_data(playback)
-    playback.add_argument("--out", type=Path, default=Path("results/playback"), metavar="DIR",
-                          help="output folder (default results/playback)")
-    playback.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    _add_folder_output(playback, "results/playback", robot_config=False)
     playback.set_defaults(run=_run_playback, render=_render_playback)
 
 
@@ -306,12 +302,15 @@ def _render_playback(metrics: dict[str, Any]) -> str:
     return render_playback(metrics)
 
 
-def _add_folder_output(p: argparse.ArgumentParser, default_out: str) -> None:
-    """--out, --config and --json of the commands that write a folder of results."""
+def _add_folder_output(p: argparse.ArgumentParser, default_out: str,
+                       robot_config: bool = True) -> None:
+    """--out, --config (unless ``robot_config`` is false) and --json of the commands that
+    write a folder of results."""
     p.add_argument("--out", type=Path, default=Path(default_out), metavar="DIR",
                    help=f"output folder (default {default_out})")
-    p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
-                   help="robot, sensor and world configuration")
+    if robot_config:
+        p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
+                       help="robot, sensor and world configuration")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
 
 
