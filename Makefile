@@ -17,6 +17,8 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(BIN)/hrc experiment summary --out $(OUT)
 	$(BIN)/hrc factory --iterations 15 --goal-b-every 15 --out $(OUT)/factory
+	$(BIN)/hrc humans playback --out $(OUT)/playback
+	$(BIN)/hrc predict evaluate --out $(OUT)/predict
 
 test: $(STAMP)
 	$(BIN)/ruff check .
@@ -30,6 +32,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/planning.py
 	$(BIN)/python benchmarks/factory.py
+	$(BIN)/python benchmarks/prediction.py
 
 clean:
 	rm -rf $(VENV) $(OUT)
