@@ -123,7 +123,7 @@ def render_playback(metrics: dict) -> str:
             if label not in entry:
                 continue
             s = entry[label]
-            p = f"{entry['ks_p_value']:.2f}" if label == "playback_m_s" else ""
+            p = f"{entry['ks_p_value']:.3f}" if label == "playback_m_s" else ""
             lines.append(f"{name + ' ' + label.split('_')[0]:<24}{s['n']:>6}{s['mean']:>8.3f}"
                          f"{s['sd']:>8.3f}{s['p10']:>8.3f}{s['p50']:>8.3f}{s['p90']:>8.3f}   {p}")
     t = metrics["human_task_time_s"]
