@@ -5,7 +5,8 @@ by its four tyre forces (:mod:`hrc.world.tyres`), computed at every substep from
 each contact patch and applied at the wheel's steering axis; pymunk integrates the body and
 will handle collisions with cars, people and walls. The world steps at a fixed dt (at most
 5 ms) split into substeps, and is deterministic: its only randomness is the encoder noise,
-drawn from the generator it is given.
+drawn from the generator it is given. The actuators (:mod:`hrc.world.actuators`) do not feel
+the tyre loads, so a step advances them over all its substeps first.
 """
 
 from __future__ import annotations
@@ -17,9 +18,9 @@ import numpy as np
 import pymunk
 
 from hrc.world.actuators import ActuatorConfig, WheelActuators
-from hrc.world.tyres import TyreConfig, tyre_force
+from hrc.world.tyres import TyreConfig, tyre_force_list
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, Pose2D, Twist2D, rotation
+from navstack.geometry import FloatArray, Pose2D, Twist2D
 from navstack.kinematics import WheelStates
 from navstack.robot import SwerveGeometry
 from navstack.surface import Surface
@@ -67,6 +68,7 @@ class MovingFloorWorld:
         self.space.add(self.body, pymunk.Poly(self.body, geometry.footprint_r.tolist()))
         self.wheel_forces_w = np.zeros((wheels, 2))
         self._wheel_xy = geometry.wheel_xy_m
+        self._rotation_t = np.empty((2, 2))          # R(theta)^T, refilled every substep
 
     @property
     def pose_w(self) -> Pose2D:
@@ -88,46 +90,65 @@ class MovingFloorWorld:
     def measure_wheels(self) -> WheelStates:
         return self.actuators.measure(self.rng)
 
-    def _slip_w(self, t_s: float) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
-        """(contact points, slip velocity) of each wheel in W, as (x, y) floats.
+    def _slip_w(self, t_s: float, steer_rad: list[float], drive_rate_rad_s: list[float]
+                ) -> tuple[tuple[float, float], list[tuple[float, float]],
+                           list[tuple[float, float]]]:
+        """(body position, contact points, slip velocity of each wheel) in W, as floats.
 
-        Four wheels: plain floats, numpy only for the rotation of the arms (so it rounds as
-        ``rotate`` does); omega x r = omega (-r_y, r_x).
+        Four wheels: plain floats, numpy only for the rotation of the arms (see
+        :meth:`_arms_w`); omega x r = omega (-r_y, r_x).
         """
         body = self.body
         theta = body.angle
         x, y = body.position
         vx, vy = body.velocity
         omega = body.angular_velocity
-        arms_w = (self._wheel_xy @ rotation(theta).T).tolist()
-        radius = self.geometry.wheel_radius_m
-        points, roll_dirs, roll_speeds = [], [], []
-        for (ax, ay), steer, rate in zip(arms_w, self.actuators.steer_rad.tolist(),
-                                         self.actuators.drive_rate_rad_s.tolist(), strict=True):
-            points.append((ax + x, ay + y))
-            heading_w = steer + theta
-            roll_dirs.append((math.cos(heading_w), math.sin(heading_w)))
-            roll_speeds.append(rate * radius)
+        arms_w = self._arms_w(theta)
+        points = [(ax + x, ay + y) for ax, ay in arms_w]
+        roll_dirs = [(math.cos(steer + theta), math.sin(steer + theta)) for steer in steer_rad]
         v_floor = self.surface.mean_velocities_along(
             points, roll_dirs, self.config.tyres.contact_patch_length_m, t_s)
-        slip = [(vx + omega * -ay - fx - ux * roll, vy + omega * ax - fy - uy * roll)
-                for (ax, ay), (fx, fy), (ux, uy), roll
-                in zip(arms_w, v_floor, roll_dirs, roll_speeds, strict=True)]
-        return points, slip
+        radius = self.geometry.wheel_radius_m
+        slip = [(vx + omega * -ay - fx - ux * (rate * radius),
+                 vy + omega * ax - fy - uy * (rate * radius))
+                for (ax, ay), (fx, fy), (ux, uy), rate
+                in zip(arms_w, v_floor, roll_dirs, drive_rate_rad_s, strict=True)]
+        return (x, y), points, slip
+
+    def _arms_w(self, theta: float) -> list[list[float]]:
+        """The steering axes relative to the body's centre, in W: ``rotate(wheel_xy, theta)``,
+        the same matrix product (so it rounds as ``rotate`` does) into a reused R(theta)^T."""
+        rotation_t, c, s = self._rotation_t, math.cos(theta), math.sin(theta)
+        rotation_t[0, 0], rotation_t[0, 1], rotation_t[1, 0], rotation_t[1, 1] = c, s, -s, c
+        return self._wheel_xy.dot(rotation_t).tolist()
+
+    def _apply_forces(self, position: tuple[float, float], points: list[tuple[float, float]],
+                      forces: list[tuple[float, float]]) -> None:
+        """Set the body's force, and its torque about its centre at ``position``, to those of
+        the forces at their points, summed as pymunk's ``apply_force_at_world_point`` sums
+        them (pymunk clears both after every step, and nothing else pushes the body)."""
+        x, y = position
+        fx = fy = torque = 0.0
+        for (px, py), (force_x, force_y) in zip(points, forces, strict=True):
+            fx += force_x
+            fy += force_y
+            torque += (px - x) * force_y - (py - y) * force_x
+        self.body.force = (fx, fy)
+        self.body.torque = torque
 
     def step(self, steer_rate_cmd_rad_s: FloatArray, drive_rate_cmd_rad_s: FloatArray) -> None:
         """Advance by dt with the motor commands held; update the mean wheel forces."""
         c = self.config
         sub_dt = c.dt_s / c.substeps
-        force_sum = [[0.0, 0.0] for _ in self._wheel_xy]
-        for k in range(c.substeps):
-            self.actuators.step(steer_rate_cmd_rad_s, drive_rate_cmd_rad_s, sub_dt)
-            points, slip = self._slip_w(self.t_s + k * sub_dt)
-            for point, (sx, sy), total in zip(points, slip, force_sum, strict=True):
-                force = tyre_force(sx, sy, self._normal_load_n, c.tyres)
-                self.body.apply_force_at_world_point(force, point)
-                total[0] += force[0]
-                total[1] += force[1]
+        wheel_states = self.actuators.step(steer_rate_cmd_rad_s, drive_rate_cmd_rad_s, sub_dt,
+                                           c.substeps)
+        force_sum = [(0.0, 0.0)] * len(self._wheel_xy)
+        for k, (steer, drive_rate) in enumerate(wheel_states):
+            position, points, slip = self._slip_w(self.t_s + k * sub_dt, steer, drive_rate)
+            forces = tyre_force_list(slip, self._normal_load_n, c.tyres)
+            self._apply_forces(position, points, forces)
+            force_sum = [(sx + fx, sy + fy)
+                         for (sx, sy), (fx, fy) in zip(force_sum, forces, strict=True)]
             self.space.step(sub_dt)
         self.wheel_forces_w = np.array(force_sum).reshape(-1, 2) / c.substeps
         self.t_s += c.dt_s

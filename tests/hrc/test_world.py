@@ -1,6 +1,7 @@
 """The physics world: tyre forces against the surface under each wheel."""
 
 import numpy as np
+import pymunk
 import pytest
 
 from hrc.world.physics import MovingFloorWorld, WorldConfig, box_inertia_kg_m2
@@ -80,3 +81,33 @@ def test_world_is_deterministic_for_a_seed():
 
 def test_box_inertia_of_rob_at_work_footprint():
     assert box_inertia_kg_m2(120.0, 1.03, 0.57) == pytest.approx(13.86, abs=0.01)
+
+
+def test_contact_points_are_the_pose_transform_of_the_wheels_bit_for_bit():
+    world = MovingFloorWorld(WorldConfig(), ROB_AT_WORK_3, _belt_surface(), Pose2D(),
+                             np.random.default_rng(0))
+    zero = [0.0] * 4
+    for theta in np.random.default_rng(1).uniform(-7.0, 7.0, 200).tolist():
+        world.body.angle = theta
+        world.body.position = (12.3 * theta, -4.5 + theta)
+        _, points, _ = world._slip_w(0.0, zero, zero)
+        expected = Pose2D(*world.body.position, theta).transform(ROB_AT_WORK_3.wheel_xy_m)
+        assert np.array_equal(np.array(points), expected)
+
+
+def test_tyre_forces_load_the_body_as_pymunk_applies_them():
+    world = MovingFloorWorld(WorldConfig(), ROB_AT_WORK_3, Surface(), Pose2D(0.7, -1.2, 0.4),
+                             np.random.default_rng(0))
+    reference = pymunk.Body(1.0, 1.0)
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        position = tuple(rng.normal(0.0, 10.0, 2).tolist())
+        world.body.position = reference.position = position
+        points = [tuple(p) for p in (rng.normal(0.0, 0.4, (4, 2)) + position).tolist()]
+        forces = [tuple(f) for f in rng.normal(0.0, 200.0, (4, 2)).tolist()]
+        world._apply_forces(world.body.position, points, forces)
+        reference.force, reference.torque = (0.0, 0.0), 0.0
+        for force, point in zip(forces, points, strict=True):
+            reference.apply_force_at_world_point(force, point)
+        assert tuple(world.body.force) == tuple(reference.force)
+        assert world.body.torque == reference.torque
