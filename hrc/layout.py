@@ -14,7 +14,10 @@ Geometry used by the checks and by the laser simulator:
   their y); a car's a-priori features in I are its 4 sides and 4 corners;
 - the robot at a pose is its footprint rectangle; it "intersects" a rectangle when the convex
   polygons overlap (separating-axis test), it "crosses" a wall when its distance to a wall
-  segment is below half the wall thickness.
+  segment is below half the wall thickness. Only the obstacles within the footprint's reach
+  (the distance from the pose to its farthest corner) get these tests: the reach tests are
+  plain-float distances with a slack (1 um) far above their round-off, so they never drop an
+  obstacle the exact tests would find.
 
 Cars form an unbounded line (index i may be negative: car -1 is ahead of car 0); the cars
 present at belt position p_b are those whose centre lies within the belt's extent
@@ -47,6 +50,7 @@ C = TypeVar("C", bound=StrictConfig)
 
 _COORD = 1000.0        # m, bound on any coordinate in a layout
 _EPS = 1e-9            # m, geometric tolerance: touching is not intersecting
+_PRUNE_M = 1e-6        # m, slack of the reach tests, far above their round-off
 
 
 def default_layout_path() -> Path:
@@ -218,25 +222,65 @@ class Layout:
         """What a robot footprint (corners (4, 2) in R, counter-clockwise; default Rob@Work 3)
         at ``pose_w`` hits, or None if it is free: a wall (closer than half its thickness to
         its centre line), a column, a fixture or a car on the belt at ``p_b_m``."""
-        poly = pose_w.transform(ROB_AT_WORK_3.footprint_r if footprint_r is None
-                                else footprint_r)
+        footprint = np.asarray(ROB_AT_WORK_3.footprint_r if footprint_r is None
+                               else footprint_r, dtype=float)
+        walls, boxes, cars = self._within_reach(pose_w, footprint, p_b_m)
+        if not (walls or boxes or cars):
+            return None
+        poly = pose_w.transform(footprint)
         half = 0.5 * self.wall_thickness_m
-        for k, wall in enumerate(self.walls):
+        for k in walls:
+            wall = self.walls[k]
             if _segment_polygon_distance(wall.points, poly) < half + _EPS:
                 (x0, y0), (x1, y1) = wall.start, wall.end
                 return (f"wall segment {k} ({x0:g}, {y0:g})-({x1:g}, {y1:g}) of thickness "
                         f"{self.wall_thickness_m:g} m")
-        for box in self.boxes:
+        for box in boxes:
             if _convex_overlap(poly, box.corners_w):
                 return f"{box.kind} '{box.name}'"
         reach = 0.5 * math.hypot(self.cars.car_length_m, self.cars.car_width_m) + \
             float(np.max(np.hypot(*(poly - pose_w.position).T)))
-        for i in self.cars_on_belt(p_b_m):
-            if self.cars.car_pose_w(i, p_b_m).distance_to(pose_w) > reach:
+        for i in cars:
+            car_w = self.cars.car_pose_w(i, p_b_m)
+            if car_w.distance_to(pose_w) > reach:
                 continue            # too far apart to touch
-            if _convex_overlap(poly, self.car_corners_w(i, p_b_m)):
+            if _convex_overlap(poly, rectangle_corners(car_w, self.cars.car_length_m,
+                                                       self.cars.car_width_m)):
                 return f"car {i} (at p_b = {p_b_m:g} m)"
         return None
+
+    def _within_reach(self, pose_w: Pose2D, footprint_r: FloatArray, p_b_m: float
+                      ) -> tuple[list[int], list[Box], list[int]]:
+        """The walls (indices), boxes and cars (indices) a footprint at ``pose_w`` may hit:
+        those within its reach, the distance to its farthest corner plus ``_PRUNE_M``.
+
+        Each test is written ``not distance > reach``, so a NaN pose keeps every obstacle."""
+        reach = max(math.hypot(x, y) for x, y in footprint_r.tolist()) + _PRUNE_M
+        x, y, half = pose_w.x, pose_w.y, 0.5 * self.wall_thickness_m
+        walls = [k for k, wall in enumerate(self.walls)
+                 if not _point_segment_distance_xy(x, y, wall) > reach + half]
+        boxes = [box for box in self.boxes
+                 if not _rectangle_gap(x, y, box.pose_w, box.length_m, box.width_m) > reach]
+        return walls, boxes, self._cars_within(pose_w, reach, p_b_m)
+
+    def _cars_within(self, pose_w: Pose2D, distance_m: float, p_b_m: float) -> list[int]:
+        """The cars of :meth:`cars_on_belt` whose rectangle may be within ``distance_m`` of
+        ``pose_w``, tested in B, where car i is centred at (p_b + s_0 - i d, y_c) (Eq. 2)."""
+        cars, frame = self.cars, self.belt.frame_w
+        c, s = math.cos(frame.theta), math.sin(frame.theta)
+        dx, dy = pose_w.x - frame.x, pose_w.y - frame.y
+        robot_x_b, robot_y_b = c * dx + s * dy, c * dy - s * dx
+        along_m = distance_m + 0.5 * math.hypot(cars.car_length_m, cars.car_width_m)
+        near = []
+        for i in self.cars_on_belt(p_b_m):
+            car_x_b = p_b_m + cars.first_car_x_b_m - i * cars.spacing_m
+            if abs(robot_x_b - car_x_b) > along_m:
+                continue            # too far along the belt, whatever the car's yaw
+            car_b = Pose2D(car_x_b, cars.lateral_y_b_m, cars.yaw_on_belt_rad)
+            if not _rectangle_gap(robot_x_b, robot_y_b, car_b, cars.car_length_m,
+                                  cars.car_width_m) > distance_m:
+                near.append(i)
+        return near
 
 
 # --------------------------------------------------------------------------- geometry tests
@@ -260,6 +304,24 @@ def _point_segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> floa
     ab = b - a
     s = float(np.clip(np.dot(p - a, ab) / max(float(np.dot(ab, ab)), 1e-30), 0.0, 1.0))
     return float(np.linalg.norm(p - (a + s * ab)))
+
+
+def _point_segment_distance_xy(x: float, y: float, segment: Segment) -> float:
+    """Distance (m) from the point (x, y) to a segment, in plain floats (for the reach tests)."""
+    (ax, ay), (bx, by) = segment.start, segment.end
+    dx, dy = bx - ax, by - ay
+    s = min(max(((x - ax) * dx + (y - ay) * dy) / max(dx * dx + dy * dy, 1e-30), 0.0), 1.0)
+    return math.hypot(x - ax - s * dx, y - ay - s * dy)
+
+
+def _rectangle_gap(x: float, y: float, pose: Pose2D, length_m: float, width_m: float
+                   ) -> float:
+    """Distance (m) from the point (x, y) to a rectangle centred at ``pose`` in the point's
+    frame, 0 inside it, in plain floats (for the reach tests)."""
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    dx, dy = x - pose.x, y - pose.y
+    along, across = abs(c * dx + s * dy), abs(c * dy - s * dx)
+    return math.hypot(max(along - 0.5 * length_m, 0.0), max(across - 0.5 * width_m, 0.0))
 
 
 def _cross(u: FloatArray, v: FloatArray) -> float:

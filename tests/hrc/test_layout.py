@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import hrc.layout as layout_module
 from hrc.layout import Layout, default_layout_path, load_layout
 from navstack.errors import ConfigError
 from navstack.geometry import Pose2D
@@ -114,6 +115,64 @@ def test_goal_a_is_on_the_belt_and_moves_with_the_car(layout):
     goal_b = layout.goal_b_w(0.0)
     assert surface.on_belt(goal_b.transform(FOOTPRINT)).all()
     assert goal_b.y > layout.cars.car_pose_w(0, 0.0).y + 0.9
+
+
+def _conflict_exhaustively(layout: Layout, pose: Pose2D, p_b: float) -> str | None:
+    """What footprint_conflict names first when every obstacle gets its exact test (no
+    reach tests): a part of its message."""
+    poly = pose.transform(FOOTPRINT)
+    half = 0.5 * layout.wall_thickness_m
+    for k, wall in enumerate(layout.walls):
+        if layout_module._segment_polygon_distance(wall.points, poly) < half + 1e-9:
+            return f"wall segment {k} ("
+    for box in layout.boxes:
+        if layout_module._convex_overlap(poly, box.corners_w):
+            return f"{box.kind} '{box.name}'"
+    for i in layout.cars_on_belt(p_b):
+        if layout_module._convex_overlap(poly, layout.car_corners_w(i, p_b)):
+            return f"car {i} (at p_b"
+    return None
+
+
+def _touching(face: float, normal: tuple[float, float], along: float, theta: float,
+              gap: float) -> Pose2D:
+    """The pose at heading theta whose footprint is ``gap`` from the line ``normal . p =
+    face``, on the side the normal points to, its centre at ``along`` on the line."""
+    nx, ny = normal
+    reach = -float(np.min(Pose2D(0.0, 0.0, theta).transform(FOOTPRINT) @ (nx, ny)))
+    offset = face + reach + gap                       # centre's distance along the normal
+    return Pose2D(offset * nx - along * ny, offset * ny + along * nx, theta)
+
+
+def test_reach_tests_keep_every_conflict_and_every_clearance(layout):
+    # footprints within -1e-6..1e-6 m of touching walls, boxes and cars: some with a corner
+    # first (the reach tests' edge: a corner on the normal), some at random headings
+    rng = np.random.default_rng(5)
+    corner = math.atan2(FOOTPRINT[0, 1], FOOTPRINT[0, 0])
+    poses = []
+    for gap in (-1e-6, -2e-9, -1e-9, -1e-12, 0.0, 1e-12, 1e-9, 2e-9, 1e-6):
+        for theta in [math.pi - corner, corner - math.pi / 2, *rng.uniform(-math.pi, math.pi, 2)]:
+            along = float(rng.uniform(-0.2, 0.2))
+            poses += [(_touching(-2.9, (1.0, 0.0), -2.0 + along, theta, gap), 0.0),  # x_W = -3
+                      (_touching(-4.9, (0.0, 1.0), -1.0 + along, theta, gap), 0.0)]  # y_W = -5
+            for box in layout.boxes:
+                x, y = box.pose_w.x, box.pose_w.y
+                poses += [(_touching(x + box.length_m / 2, (1.0, 0.0), y + along, theta, gap),
+                           0.0),
+                          (_touching(-(y - box.width_m / 2), (0.0, -1.0), -x + along, theta,
+                                     gap), 0.0)]
+            for p_b in (0.0, 3.7):                     # car 0 at x_W = p_b - 1, y_W = 2.5
+                poses += [(_touching(-1.6, (0.0, -1.0), -(p_b - 1.0) + along, theta, gap), p_b),
+                          (_touching(p_b + 1.25, (1.0, 0.0), 2.5 + along, theta, gap), p_b)]
+    poses += [(Pose2D(*rng.uniform((-4, -6, -4), (4, 6, 4))), float(rng.uniform(-10, 20)))
+              for _ in range(200)]
+    hits = 0
+    for pose, p_b in poses:
+        expected = _conflict_exhaustively(layout, pose, p_b)
+        got = layout.footprint_conflict(pose, FOOTPRINT, p_b)
+        assert got == expected if expected is None else expected in got, (pose, p_b, got)
+        hits += got is not None
+    assert 0.2 * len(poses) < hits < 0.8 * len(poses)
 
 
 def test_obstacle_segments_include_the_cars_sides(layout):
