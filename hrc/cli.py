@@ -190,9 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_factory(commands)
 
-    config = commands.add_parser("config", help="robot and world configuration")
-    config_commands = config.add_subparsers(dest="config_command", required=True,
-                                            parser_class=_Parser)
+    config_commands = _command_group(commands, "config", "robot and world configuration")
     show = config_commands.add_parser(
         "show", help="print the full configuration as TOML, with units",
         description="Print every robot, sensor and world parameter as TOML, each with its "
@@ -204,6 +202,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_predict(commands)
     _add_humans(commands)
     return parser
+
+
+def _command_group(commands: Any, name: str, help_text: str) -> Any:
+    """A command with subcommands of its own (``hrc NAME SUBCOMMAND``)."""
+    group = commands.add_parser(name, help=help_text)
+    return group.add_subparsers(dest=f"{name}_command", required=True, parser_class=_Parser)
 
 
 def _horizons(text: str) -> tuple[float, ...]:
@@ -227,9 +231,7 @@ def _add_human_data(p: argparse.ArgumentParser) -> None:
 
 
 def _add_predict(commands: Any) -> None:
-    predict = commands.add_parser("predict", help="human motion prediction")
-    predict_commands = predict.add_subparsers(dest="predict_command", required=True,
-                                              parser_class=_Parser)
+    predict_commands = _command_group(commands, "predict", "human motion prediction")
     evaluate = predict_commands.add_parser(
         "evaluate", help="held-out displacement errors of the predictors (cv, goal, "
                          "sequence, mps)",
@@ -252,9 +254,8 @@ def _add_predict(commands: Any) -> None:
 
 
 def _add_humans(commands: Any) -> None:
-    humans = commands.add_parser("humans", help="recorded human walks and their playback")
-    humans_commands = humans.add_subparsers(dest="humans_command", required=True,
-                                            parser_class=_Parser)
+    humans_commands = _command_group(commands, "humans",
+                                     "recorded human walks and their playback")
     playback = humans_commands.add_parser(
         "playback", help="replay recorded walks in the workstation; compare walking speeds",
         description="Build the motion library (every goal-directed recorded walk retargeted "

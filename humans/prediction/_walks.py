@@ -37,6 +37,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import pairwise
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,6 +47,7 @@ from humans.errors import DataError, HumansError
 from humans.trajectory import FloatArray, Trajectory
 from navstack.config import StrictConfig, param
 
+T = TypeVar("T")
 IntArray = NDArray[np.int64]
 ComplexArray = NDArray[np.complex128]
 DEFAULT_SPEED_M_S = 1.4
@@ -86,8 +88,11 @@ class Phase:
         return self.now_s - self.since_s
 
 
-def not_fitted(name: str) -> HumansError:
-    return HumansError(f"{name} predictor: not fitted; call fit(train, validation) first")
+def fitted(value: T | None, name: str) -> T:
+    """What ``fit`` learned, or a HumansError saying the predictor is not fitted yet."""
+    if value is None:
+        raise HumansError(f"{name} predictor: not fitted; call fit(train, validation) first")
+    return value
 
 
 def task_goals(episodes: Sequence[Episode], tolerance_m: float) -> FloatArray:

@@ -86,9 +86,7 @@ class GoalPredictor:
 
     @property
     def goals_m(self) -> FloatArray:
-        if self._goals is None:
-            raise _walks.not_fitted(self.name)
-        return self._goals
+        return _walks.fitted(self._goals, self.name)
 
     def fit(self, train: Sequence[Episode], validation: Sequence[Episode]) -> None:
         c = self.config

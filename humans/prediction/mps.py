@@ -120,9 +120,7 @@ class MpsPredictor:
 
     @property
     def weights(self) -> MpsWeights:
-        if self._weights is None:
-            raise _walks.not_fitted(self.name)
-        return self._weights
+        return _walks.fitted(self._weights, self.name)
 
     def fit(self, train: Sequence[Episode], validation: Sequence[Episode]) -> None:
         for component in self.components:

@@ -110,15 +110,12 @@ class SequencePredictor:
 
     @property
     def goals_m(self) -> FloatArray:
-        if self._goals is None:
-            raise _walks.not_fitted(self.name)
-        return self._goals
+        return _walks.fitted(self._goals, self.name)
 
     @property
     def transition_probabilities(self) -> FloatArray:
         """P(next | current) (G, G), add-one smoothed; rows sum to 1."""
-        if self._goals is None:
-            raise _walks.not_fitted(self.name)
+        _walks.fitted(self._goals, self.name)
         return self._transitions
 
     def fit(self, train: Sequence[Episode], validation: Sequence[Episode]) -> None:
