@@ -37,13 +37,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import pairwise
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from humans.episodes import Episode
 from humans.errors import DataError, HumansError
+from humans.prediction.base import MAX_HORIZON_S, Prediction, prediction_times
 from humans.trajectory import FloatArray, Trajectory
 from navstack.config import StrictConfig, param
 
@@ -93,6 +94,35 @@ def fitted(value: T | None, name: str) -> T:
     if value is None:
         raise HumansError(f"{name} predictor: not fitted; call fit(train, validation) first")
     return value
+
+
+class PhasePredictor:
+    """What ``goal`` and ``sequence`` share: the goals they fitted, locating her phase
+    (dwelling at a goal, or walking since one) and predicting for it. A subclass sets
+    ``name``, ``config`` (with ``config.phase``), ``_goals`` and ``_speed`` in ``fit`` and
+    implements ``predict_in_phase``."""
+
+    name: str
+    config: Any               # the subclass's config dataclass, with a ``phase`` table
+    _goals: FloatArray | None
+    _speed: float
+
+    @property
+    def goals_m(self) -> FloatArray:
+        return fitted(self._goals, self.name)
+
+    def phase(self, history: Trajectory) -> Phase:
+        return locate(history, self.goals_m, self.config.phase, self._speed)
+
+    def predict(self, history: Trajectory, horizon_s: float = MAX_HORIZON_S,
+                step_s: float = 0.1) -> Prediction:
+        t_k = prediction_times(horizon_s, step_s)
+        return self.predict_in_phase(history, self.phase(history), t_k)
+
+    def predict_in_phase(self, history: Trajectory, phase: Phase, t_k: FloatArray
+                         ) -> Prediction:
+        """:meth:`predict` at times t_k with her phase already located."""
+        raise NotImplementedError
 
 
 def task_goals(episodes: Sequence[Episode], tolerance_m: float) -> FloatArray:

@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 from humans.episodes import Episode
 from humans.prediction import _walks
 from humans.prediction._walks import ComplexArray, IntArray, Phase, PhaseConfig, Templates
-from humans.prediction.base import MAX_HORIZON_S, Prediction, prediction_times, register
+from humans.prediction.base import Prediction, register
 from humans.trajectory import FloatArray, Trajectory
 from navstack.config import StrictConfig, param
 
@@ -74,7 +74,7 @@ class GoalConfig(StrictConfig):
     phase: PhaseConfig = PhaseConfig()
 
 
-class GoalPredictor:
+class GoalPredictor(_walks.PhasePredictor):
     """Classifies the goal of the walk under way and predicts along the walks to it."""
 
     name = "goal"
@@ -83,10 +83,6 @@ class GoalPredictor:
         self.config = config or GoalConfig()
         self.sigma_m = float("nan")
         self._goals: FloatArray | None = None
-
-    @property
-    def goals_m(self) -> FloatArray:
-        return _walks.fitted(self._goals, self.name)
 
     def fit(self, train: Sequence[Episode], validation: Sequence[Episode]) -> None:
         c = self.config
@@ -100,20 +96,12 @@ class GoalPredictor:
         self._goals, self._goals_z = goals, _walks.as_complex(goals)
         self.sigma_m = self._calibrate()
 
-    def phase(self, history: Trajectory) -> Phase:
-        return _walks.locate(history, self.goals_m, self.config.phase, self._speed)
-
     def goal_probabilities(self, history: Trajectory) -> FloatArray:
         """P(end goal) (G,) of the walk under way; while dwelling, 1 at the goal she is at."""
         phase = self.phase(history)
         if phase.dwelling:
             return np.eye(len(self.goals_m))[phase.goal]
         return np.exp(self._match(history, phase)[0])
-
-    def predict(self, history: Trajectory, horizon_s: float = MAX_HORIZON_S,
-                step_s: float = 0.1) -> Prediction:
-        t_k = prediction_times(horizon_s, step_s)
-        return self.predict_in_phase(history, self.phase(history), t_k)
 
     def predict_in_phase(self, history: Trajectory, phase: Phase, t_k: FloatArray
                          ) -> Prediction:

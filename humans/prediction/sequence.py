@@ -42,7 +42,7 @@ import numpy as np
 from humans.episodes import Episode
 from humans.prediction import _walks
 from humans.prediction._walks import ComplexArray, IntArray, Phase, PhaseConfig, Templates
-from humans.prediction.base import MAX_HORIZON_S, Prediction, prediction_times, register
+from humans.prediction.base import Prediction, register
 from humans.trajectory import FloatArray, Trajectory
 from navstack.config import StrictConfig, param
 
@@ -99,7 +99,7 @@ def dwell_samples(episodes: Sequence[Episode], n_goals: int, min_dwells: int,
     return [d if len(d) >= min_dwells else pooled for d in per_goal]
 
 
-class SequencePredictor:
+class SequencePredictor(_walks.PhasePredictor):
     """Next goal from the task order, leaving time from the dwell-time distribution."""
 
     name = "sequence"
@@ -107,10 +107,6 @@ class SequencePredictor:
     def __init__(self, config: SequenceConfig | None = None) -> None:
         self.config = config or SequenceConfig()
         self._goals: FloatArray | None = None
-
-    @property
-    def goals_m(self) -> FloatArray:
-        return _walks.fitted(self._goals, self.name)
 
     @property
     def transition_probabilities(self) -> FloatArray:
@@ -130,9 +126,6 @@ class SequencePredictor:
         self._dwells = dwell_samples(train, len(goals), c.min_dwells, c.default_dwell_s)
         self._goals, self._goals_z = goals, _walks.as_complex(goals)
 
-    def phase(self, history: Trajectory) -> Phase:
-        return _walks.locate(history, self.goals_m, self.config.phase, self._speed)
-
     def remaining_dwell_s(self, goal: int, dwelt_s: float, horizon_s: float = np.inf
                           ) -> tuple[FloatArray, float]:
         """After ``dwelt_s`` at ``goal``: equally likely remaining dwell times shorter than
@@ -147,11 +140,6 @@ class SequencePredictor:
         if len(within) > points:
             within = np.quantile(within, (np.arange(points) + 0.5) / points)
         return within, beyond
-
-    def predict(self, history: Trajectory, horizon_s: float = MAX_HORIZON_S,
-                step_s: float = 0.1) -> Prediction:
-        t_k = prediction_times(horizon_s, step_s)
-        return self.predict_in_phase(history, self.phase(history), t_k)
 
     def predict_in_phase(self, history: Trajectory, phase: Phase, t_k: FloatArray
                          ) -> Prediction:
