@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from hrc.experiments.prediction import layout_goals
 from hrc.io import atomic_write_json
 from hrc.layout import default_layout_path, load_layout
 from hrc.world.playback import PlaybackConfig, PlaybackPerson
@@ -74,7 +75,7 @@ def run_playback(trials: int, seed: int, data: Path | None = None,
                  layout_path: Path | None = None, out: Path | None = None) -> dict:
     root = data or default_data_path()
     layout = load_layout(layout_path or default_layout_path())
-    library = MotionLibrary(load_trajectories(root), layout.human_goals)
+    library = MotionLibrary(load_trajectories(root), layout_goals(layout))
     rng = np.random.default_rng(seed)
     task, config = TaskConfig(), PlaybackConfig()
     episodes = [make_episode(library, task, rng, f"trial-{k}") for k in range(trials)]

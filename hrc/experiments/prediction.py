@@ -19,14 +19,20 @@ from hrc.io import atomic_write_json
 from hrc.layout import Layout, default_layout_path, load_layout
 from humans.datasets import default_data_path, load_trajectories
 from humans.episodes import Goal
+from humans.errors import DataError
 from humans.evaluation import EvaluationConfig, evaluate
+from humans.library import as_goals
 from humans.prediction.base import predictor_names
 
 
 def layout_goals(layout: Layout) -> tuple[Goal, ...]:
-    """The layout's human goal locations as the human models' goals (W, m)."""
-    return tuple(Goal(g.name, float(g.position_w[0]), float(g.position_w[1]))
-                 for g in layout.human_goals)
+    """The layout's human goal locations as the human models' goals (W, m); at least two,
+    else a DataError naming the layout file."""
+    goals = as_goals(layout.human_goals)
+    if len(goals) < 2:
+        raise DataError(f"{layout.source or layout.name}: human_goals: expected at least 2 "
+                        f"goal locations, got {len(goals)}")
+    return goals
 
 
 def resolve_predictors(name: str) -> tuple[str, ...]:
@@ -43,10 +49,6 @@ def run_predict_evaluate(names: tuple[str, ...], config: EvaluationConfig, seed:
     data = data or default_data_path()
     layout = load_layout(layout_path or default_layout_path())
     goals = layout_goals(layout)
-    if len(goals) < 2:
-        from humans.errors import DataError
-        raise DataError(f"{layout.source or layout.name}: human_goals: expected at least 2 "
-                        f"goal locations, got {len(goals)}")
     walks = load_trajectories(data, rate_hz=1.0 / config.step_s)
 
     def report(message: str) -> None:
