@@ -2,46 +2,67 @@
 
 Runs the factory evaluation for ``--iterations`` cars (default 1: one cycle, Start -> Goal-A
 -> task -> Start, with the worker and the robot's full sensing, EKF and navigation) in this
-process, on one core, and reports simulated seconds per wall second, overall and per phase of
-the cycle. Target (issue 5): RTF >= 50. Prints a table and one JSON object.
+process, on one core, and reports simulated seconds per wall second (and per CPU second of
+this process, which other jobs on the machine disturb less), overall and per phase of the
+cycle, for each fidelity profile: ``full`` (data/robots/rob_at_work_3.toml, the built-in
+configuration) and ``batch`` (data/robots/rob_at_work_3_batch.toml). Target (issue 5):
+RTF >= 50. ``machine_reference_ms`` times a fixed workload, so that figures from different
+machines can be compared. Prints a table and one JSON object.
 
-    .venv/bin/python benchmarks/factory.py [--iterations N] [--goal-b-every K]
+    .venv/bin/python benchmarks/factory.py [--profile full|batch|both] [--iterations N]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
-from timing import report
+from timing import machine_reference_ms, report
 
 from hrc.experiments.closed_loop import SimulationConfig
 from hrc.experiments.factory import FactoryConfig, FactoryRun, FactorySpec
+from navstack.config import load_toml
 from navstack.executive import PHASES
 
+PROFILES = {"full": None,
+            "batch": Path(__file__).parents[1] / "data" / "robots" / "rob_at_work_3_batch.toml"}
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--iterations", type=int, default=1, help="cars to serve (default 1)")
-    parser.add_argument("--goal-b-every", type=int, default=0,
-                        help="every K-th iteration also goes to Goal-B (default 0: never)")
-    args = parser.parse_args()
-    run = FactoryRun(FactorySpec(iterations=args.iterations, goal_b_every=args.goal_b_every),
-                     SimulationConfig(), FactoryConfig())
-    started = time.perf_counter()
+
+def measure(profile: str, iterations: int, goal_b_every: int) -> dict[str, float]:
+    path = PROFILES[profile]
+    config = SimulationConfig() if path is None else load_toml(SimulationConfig, path)
+    run = FactoryRun(FactorySpec(iterations=iterations, goal_b_every=goal_b_every),
+                     config, FactoryConfig())
+    started, started_cpu = time.perf_counter(), time.process_time()
     run.run()
-    total_wall = time.perf_counter() - started
-    log = run.log
-    t, phase = np.asarray(log.t_s), np.asarray(log.phase)
-    per_cycle = np.diff(np.asarray(log.wall_s), append=time.perf_counter())
-    result = {"simulated_s": float(t[-1]), "wall_s": total_wall,
-              "real_time_factor": float(t[-1]) / total_wall}
+    wall, cpu = time.perf_counter() - started, time.process_time() - started_cpu
+    t, phase = np.asarray(run.log.t_s), np.asarray(run.log.phase)
+    simulated = float(t[-1])
+    result = {f"{profile}_simulated_s": simulated, f"{profile}_wall_s": wall,
+              f"{profile}_real_time_factor": simulated / wall,
+              f"{profile}_real_time_factor_cpu": simulated / cpu}
+    per_cycle = np.diff(np.asarray(run.log.wall_s), append=time.perf_counter())
     period = float(np.median(np.diff(t)))
     for k, name in enumerate(PHASES):
         mine = phase == k
         if mine.sum() * period >= 1.0:          # phases with at least 1 s of samples
-            result[f"rtf_{name}"] = mine.sum() * period / per_cycle[mine].sum()
+            result[f"{profile}_rtf_{name}"] = mine.sum() * period / per_cycle[mine].sum()
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--profile", choices=(*PROFILES, "both"), default="both",
+                        help="fidelity profile(s) to measure, back to back (default both)")
+    parser.add_argument("--iterations", type=int, default=1, help="cars to serve (default 1)")
+    parser.add_argument("--goal-b-every", type=int, default=0,
+                        help="every K-th iteration also goes to Goal-B (default 0: never)")
+    args = parser.parse_args()
+    result = {"machine_reference_ms": machine_reference_ms()}
+    for profile in PROFILES if args.profile == "both" else (args.profile,):
+        result |= measure(profile, args.iterations, args.goal_b_every)
     report(result)
 
 

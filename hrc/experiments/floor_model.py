@@ -79,7 +79,10 @@ class SensedFloor:
 
     def update(self, t_s: float, world: MovingFloorWorld, pose_w: Pose2D,
                twist_w: Twist2D) -> Surface:
-        readings = self.sensors.poll(t_s, world.pose_w, world.twist_w)
+        def wanted(camera: int) -> bool:          # the robot asks with its own pose estimate
+            return self.perception.wants_frame(camera, pose_w)
+
+        readings = self.sensors.poll(t_s, world.pose_w, world.twist_w, wanted)
         for message in readings.belt_speed:
             self._newest_stamp_s = max(self._newest_stamp_s, message.stamp_s)
             self.perception.on_belt_speed(message)

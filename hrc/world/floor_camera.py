@@ -44,6 +44,7 @@ the pixel coordinates, so each tile is sampled by one ``cv2.warpAffine`` (biline
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -276,11 +277,14 @@ class FloorCamera:
             image = image + self.rng.normal(0.0, c.noise_sigma_grey, image.shape)
         return np.clip(np.rint(image), 0, 255).astype(np.uint8)
 
-    def capture(self, robot_pose_w: Pose2D, t_s: float,
-                robot_twist_w: Twist2D | None = None) -> tuple[FloorImage, ...]:
-        """One image from every mount; ``robot_twist_w``: base velocity in W (for motion blur)."""
+    def capture(self, robot_pose_w: Pose2D, t_s: float, robot_twist_w: Twist2D | None = None,
+                wanted: Callable[[int], bool] | None = None) -> tuple[FloorImage, ...]:
+        """One image from every mount (or those ``wanted(i)`` asks for); ``robot_twist_w``:
+        base velocity in W (for motion blur)."""
         images = []
         for i, pose in enumerate(self.camera_poses_w(robot_pose_w)):
+            if wanted is not None and not wanted(i):
+                continue
             twist = None
             if robot_twist_w is not None:
                 rx, ry = pose.x - robot_pose_w.x, pose.y - robot_pose_w.y

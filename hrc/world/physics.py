@@ -28,7 +28,7 @@ from navstack.surface import Surface
 
 @dataclass(frozen=True)
 class WorldConfig(StrictConfig):
-    dt_s: float = param(0.005, gt=0.0, le=0.005, unit="s", doc="fixed world step")
+    dt_s: float = param(0.005, gt=0.0, le=0.02, unit="s", doc="fixed world step")
     substeps: int = param(5, ge=1, le=100, doc="tyre-force and pymunk substeps per step")
     robot_mass_kg: float = param(120.0, gt=0.0, unit="kg")
     gravity_m_s2: float = param(9.81, gt=0.0, unit="m/s^2")

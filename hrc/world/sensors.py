@@ -7,6 +7,7 @@ every control cycle and returns what has arrived since the last call.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,9 +45,12 @@ class SimulatedSensors:
         self._frame_period_s = config.floor_camera.period_s
         self._next_frame_s = 0.0
 
-    def poll(self, t_s: float, robot_pose_w: Pose2D, robot_twist_w: Twist2D) -> SensorReadings:
+    def poll(self, t_s: float, robot_pose_w: Pose2D, robot_twist_w: Twist2D,
+             wanted: Callable[[int], bool] | None = None) -> SensorReadings:
+        """What arrived since the last call; of a frame, only the cameras ``wanted(i)`` asks
+        for are rendered (the robot would not look at the others)."""
         images: tuple[FloorImage, ...] = ()
         if t_s + 1e-9 >= self._next_frame_s:
-            images = self.cameras.capture(robot_pose_w, t_s, robot_twist_w)
+            images = self.cameras.capture(robot_pose_w, t_s, robot_twist_w, wanted)
             self._next_frame_s += self._frame_period_s
         return SensorReadings(tuple(self.encoder.poll(t_s)), images)

@@ -295,6 +295,25 @@ class BeltEdgeEstimator:
         return EdgeUpdate(self.EDGES[i], z, float(innovation[i]), math.sqrt(r),
                           float(math.sqrt(self.variance_m2[i])))
 
+    def could_update(self, camera: CameraModel, camera_pose_w: Pose2D,
+                     largest_pose_variance: float = 0.0) -> bool:
+        """Whether an image taken at ``camera_pose_w`` could pass an edge gate at all.
+
+        A line seen in the image passes within the half-diagonal r of the image centre, so
+        its measurement z lies within r of the camera's own y_B; z must then be within the
+        gate of an edge, with R at its largest for such a line (|J|^2 <= 1 + r^2). Another
+        camera's update in the same frame moves an offset by at most its own gate, so two
+        gates are allowed: a frame for which this is False cannot change the estimate.
+        ``largest_pose_variance``: the largest eigenvalue of the camera pose covariance.
+        """
+        half_diagonal = camera.field_of_view_m / math.sqrt(2.0)
+        r_max = ((self.config.line_sigma_px * camera.m_per_px) ** 2
+                 + (1.0 + half_diagonal ** 2) * largest_pose_variance)
+        gate = np.maximum(self.config.gate_sigmas * np.sqrt(self.variance_m2 + r_max),
+                          self.config.min_gate_m)
+        y_camera = float(self.normal_w @ (camera_pose_w.position - self.belt_map.frame_w.position))
+        return bool(np.any(np.abs(y_camera - self.offset_y_m) <= half_diagonal + 2.0 * gate))
+
     def observe(self, pixels: np.ndarray, camera: CameraModel, camera_pose_w: Pose2D,
                 camera_pose_cov: ArrayLike | None = None,
                 detector: EdgeDetectorConfig = EdgeDetectorConfig()) -> list[EdgeUpdate]:

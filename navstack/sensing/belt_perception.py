@@ -77,6 +77,7 @@ class BeltPerception:
                              for _ in config.camera_mounts_r]
         self._pose_cov = np.diag([config.pose_sigma_m**2, config.pose_sigma_m**2,
                                   config.pose_sigma_rad**2])
+        self._largest_pose_variance = max(config.pose_sigma_m, config.pose_sigma_rad) ** 2
 
     def on_belt_speed(self, message: BeltSpeedMessage) -> bool:
         return self.speed_estimator.update(message)
@@ -85,12 +86,23 @@ class BeltPerception:
         x, y = self.config.camera_mounts_r[camera]
         return robot_pose_w.compose(Pose2D(x, y, 0.0))
 
+    def wants_frame(self, camera: int, robot_pose_w: Pose2D) -> bool:
+        """Whether a frame from ``camera`` at this pose is of any use: always while optic flow
+        is on; with it off, only if an edge could be seen within its gate (a batch-run saving
+        that leaves the estimate exactly as if every frame had been processed)."""
+        if self.config.optic_flow.enabled:
+            return True
+        pose = self.camera_pose_w(camera, robot_pose_w)
+        return self.edge_estimator.could_update(self.camera, pose, self._largest_pose_variance)
+
     def on_floor_image(self, image: FloorImage, robot_pose_w: Pose2D,
                        robot_twist_w: Twist2D) -> ImageResult:
         """Fuse one camera frame, given the robot's pose and velocity estimates at its stamp."""
         pose = self.camera_pose_w(image.camera, robot_pose_w)
         updates = self.edge_estimator.observe(image.pixels, self.camera, pose, self._pose_cov,
                                               self.config.detector)
+        if not self.config.optic_flow.enabled:
+            return ImageResult(tuple(updates), None)
         arm = pose.position - robot_pose_w.position
         camera_velocity = robot_twist_w.linear + robot_twist_w.omega * np.array([-arm[1], arm[0]])
         motion = self.flow_sensors[image.camera].update(image.stamp_s, image.pixels, pose,

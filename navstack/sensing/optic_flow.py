@@ -55,6 +55,8 @@ class ImageShift:
 
 @dataclass(frozen=True)
 class OpticFlowConfig(StrictConfig):
+    enabled: bool = param(True, doc="measure the surface motion under each camera (a second, "
+                          "local measure: Algorithm 1 uses the encoder's speed, not the flow)")
     window: bool = param(True, doc="Hann window before the DFT")
     moving_threshold_m_s: float = param(0.03, ge=0.0, unit="m/s",
                                         doc="surface speed above which the floor moves")

@@ -116,6 +116,8 @@ def test_mounts_near_the_corners_and_capture_one_image_each():
     assert [im.camera for im in images] == [0, 1, 2, 3]
     assert all(im.stamp_s == 3.0 and im.pixels.shape == (64, 64) for im in images)
     assert camera.config.period_s == pytest.approx(1.0 / 6.0)
+    only = camera.capture(robot, 3.0, wanted=lambda i: i in (1, 3))
+    assert [im.camera for im in only] == [1, 3]
 
 
 def test_config_is_strict():

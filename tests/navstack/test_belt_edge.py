@@ -186,3 +186,37 @@ def test_line_far_from_both_edges_or_misaligned_is_not_fused():
     assert estimator.update_from_image(skewed, model, at_alpha) is None
     assert estimator.update_count.tolist() == [0, 0]
     assert estimator.sigma_m == pytest.approx([0.05, 0.05])
+
+
+@pytest.mark.parametrize("sigma_m, pose_sigma", [(0.05, 0.0), (0.004, 0.0), (0.004, 0.003)])
+def test_a_frame_that_could_not_update_the_edges_never_does(sigma_m, pose_sigma):
+    """Brute force: every line inside the image at every camera pose across the belt; where
+    ``could_update`` says no, none passes a gate; where one passes, it said yes."""
+    model = CameraModel()
+    config = BeltEdgeConfig(map_sigma_m=sigma_m)
+    cov = np.diag([pose_sigma ** 2, pose_sigma ** 2, pose_sigma ** 2])
+    half_diagonal_px = model.image_px / math.sqrt(2.0)
+    said_no = 0
+    for y_b in np.linspace(-0.7, BELT.width_m + 0.7, 141):
+        for theta in (0.0, 0.9):
+            pose = _pose_at(0.3, y_b, BELT.frame_w.theta + theta)
+            estimator = BeltEdgeEstimator(BELT, config)
+            possible = estimator.could_update(model, pose, pose_sigma ** 2)
+            said_no += not possible
+            angle = expected_image_angle(BELT.direction_w, pose, model)
+            for d_angle in np.radians([-9.0, 0.0, 9.0]):
+                for offset_px in np.linspace(-half_diagonal_px, half_diagonal_px, 25):
+                    line = ImageLine(angle + d_angle, offset_px, 50)
+                    fused = BeltEdgeEstimator(BELT, config).update_from_image(line, model, pose,
+                                                                               cov)
+                    assert possible or fused is None, (y_b, theta, offset_px)
+    assert said_no > 80           # of 282 poses: it does skip those away from the edges
+
+
+def test_could_update_is_false_far_inside_the_belt_and_true_over_an_edge():
+    model = CameraModel()
+    estimator = BeltEdgeEstimator(BELT, BeltEdgeConfig(map_sigma_m=0.004))
+    assert estimator.could_update(model, _pose_at(1.0, 0.0, 0.3))
+    assert estimator.could_update(model, _pose_at(1.0, BELT.width_m + 0.1, 0.3))
+    assert not estimator.could_update(model, _pose_at(1.0, 0.6, 0.3))
+    assert not estimator.could_update(model, _pose_at(1.0, -0.5, 0.3))

@@ -1,0 +1,60 @@
+"""The batch fidelity profile (data/robots/rob_at_work_3_batch.toml): what it changes, and
+that the moving-floor figures still hold with it."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hrc.experiments.closed_loop import SimulationConfig
+from hrc.experiments.crossing import CrossingSpec, run_crossing
+from hrc.experiments.hold import HoldSpec, run_hold
+from hrc.world.physics import MovingFloorWorld, WorldConfig
+from navstack.config import load_toml
+from navstack.geometry import Pose2D
+from navstack.robot import ROB_AT_WORK_3
+from navstack.surface import Belt, SpeedSchedule, Surface
+
+BATCH = Path(__file__).parents[2] / "data" / "robots" / "rob_at_work_3_batch.toml"
+
+
+@pytest.fixture(scope="module")
+def batch() -> SimulationConfig:
+    return load_toml(SimulationConfig, BATCH)
+
+
+def test_batch_changes_only_rates_steps_beams_and_the_flow(batch):
+    full = SimulationConfig()
+    assert batch.control_rate_hz == 25.0
+    assert (batch.world.dt_s, batch.world.substeps) == (0.02, 4)
+    assert batch.world.dt_s / batch.world.substeps == 0.005
+    assert (batch.laser.rate_hz, batch.laser.beams) == (5.0, 181)
+    assert not batch.perception.optic_flow.enabled
+    same = replace(batch, control_rate_hz=full.control_rate_hz, world=full.world,
+                   laser=full.laser, perception=full.perception)
+    assert same == full
+
+
+@pytest.mark.parametrize("dt_s, substeps", [(0.005, 5), (0.02, 4)])
+def test_locked_wheels_ride_the_belt_at_either_step(dt_s, substeps):
+    belt = Belt(Pose2D(0.0, 0.0, 0.0), 2.0, SpeedSchedule.constant(0.1))
+    world = MovingFloorWorld(WorldConfig(dt_s=dt_s, substeps=substeps), ROB_AT_WORK_3,
+                             Surface((belt,)), Pose2D(0.0, 1.0, 0.3), np.random.default_rng(0))
+    for _ in range(round(2.0 / dt_s)):
+        world.step(np.zeros(4), np.zeros(4))
+    assert abs(world.twist_w.vx - 0.1) * 1000 < 0.1          # mm/s
+    assert abs(world.twist_w.vy) * 1000 < 0.1
+    assert abs(world.twist_w.omega) < 1e-4
+
+
+@pytest.mark.parametrize("heading", [0.0, 90.0])
+def test_batch_crossing_stays_within_a_centimetre(batch, heading):
+    metrics = run_crossing(CrossingSpec(heading_deg=heading), batch)["metrics"]
+    assert metrics["crossed"] and metrics["localization"] == "ekf"
+    assert metrics["max_deviation_m"] < 0.01                 # paper: < 0.04 m
+
+
+def test_batch_hold_keeps_station_within_a_few_millimetres(batch):
+    metrics = run_hold(HoldSpec(), batch)["metrics"]
+    assert metrics["mean_deviation_m"] < 0.005               # paper: < 0.02 m
