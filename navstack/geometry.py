@@ -76,6 +76,11 @@ class Pose2D:
     def distance_to(self, other: Pose2D) -> float:
         return math.hypot(self.x - other.x, self.y - other.y)
 
+    def advanced(self, twist_parent: Twist2D, dt_s: float) -> Pose2D:
+        """The pose ``dt_s`` later, moving with ``twist_parent`` (in the parent frame) held."""
+        return Pose2D(self.x + twist_parent.vx * dt_s, self.y + twist_parent.vy * dt_s,
+                      math.remainder(self.theta + twist_parent.omega * dt_s, 2.0 * math.pi))
+
 
 @dataclass(frozen=True)
 class Twist2D:

@@ -175,6 +175,7 @@ class ClosedLoop:
         self.estimate = initial_pose_w
         self.log = RunLog()
         self._next_control_s = 0.0
+        self._estimate_t_s = 0.0
         self._commands = None
 
     def run(self, duration_s: float, commander: Commander,
@@ -193,11 +194,14 @@ class ClosedLoop:
     def _control(self, t: float, commander: Commander) -> None:
         world, controller = self.world, self.controller
         wheels = world.measure_wheels()
-        # the floor model sees the last pose and velocity estimates
-        controller.surface = self.floor.update(t, world, self.estimate,
-                                               self.localizer.velocity_w(world))
+        # the floor model sees the last estimates, the pose carried forward to now (at 25 Hz
+        # and 0.5 m/s the last pose is 2 cm behind: wider than a converged edge gate)
+        velocity_w = self.localizer.velocity_w(world)
+        controller.surface = self.floor.update(
+            t, world, self.estimate.advanced(velocity_w, t - self._estimate_t_s), velocity_w)
         self.estimate = self.localizer.update(t, world, wheels, controller.surface,
                                               self.floor.belt_speed(t))
+        self._estimate_t_s = t
         twist_r = commander(t, self.estimate)
         self._commands = controller.command(t, self.estimate, twist_r, wheels,
                                             self.control_period_s)
