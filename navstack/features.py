@@ -23,7 +23,11 @@ using 2D laser rangefinder", IROS 2005: split-and-merge; Borges & Aldon, J. Inte
    the two fitted lines cross over, so each point belongs to one line only; merge and refine
    repeat until nothing more merges (a break found off the corner can leave one leg in two
    runs). Runs shorter than ``min_points`` or ``min_length_m`` are dropped. The TLS line of any
-   run comes in O(1) from prefix sums of the cluster's moments (:class:`RunFits`).
+   run comes in O(1) from prefix sums of the cluster's moments (:class:`RunFits`); the squared
+   distances from it add up to the smaller eigenvalue of the run's scatter, so a union whose
+   mean square exceeds ``split_distance_m^2`` cannot merge and needs no residuals. The runs of
+   one depth of all clusters are split together, and a cluster split in two (a corner) settles
+   in one round, so those refinements are done together too.
 4. Line fit (orthogonal regression) in Hessian normal form ``x cos alpha + y sin alpha = rho``,
    rho >= 0: with the centroid c and scatter S of the points::
 
@@ -38,8 +42,15 @@ using 2D laser rangefinder", IROS 2005: split-and-merge; Borges & Aldon, J. Inte
        cov     = sum sigma_r^2 (n . u_i)^2 [a_i, b_i]^T [a_i, b_i]
 
    (for equal sigmas this is the familiar var(alpha) = sigma^2 / S_ss,
-   var(rho) = sigma^2 / n + s_bar^2 var(alpha), cov = s_bar var(alpha)). The endpoints are the
-   first and last points projected onto the line.
+   var(rho) = sigma^2 / n + s_bar^2 var(alpha), cov = s_bar var(alpha)). With
+   ``c_i = s_i - s_bar``, ``S_ss = sum c_i^2`` and ``W_k = sum sigma_r^2 (n . u_i)^2 c_i^k`` the
+   sums are three per line::
+
+       var(alpha) = W_2 / S_ss^2,   cov = s_bar var(alpha) - W_1 / (n S_ss),
+       var(rho)   = W_0 / n^2 - 2 s_bar W_1 / (n S_ss) + s_bar^2 var(alpha)
+
+   (u_i = (p_i - t_mount) / r_i). The endpoints are the first and last points projected onto
+   the line. All lines of a scan are fitted together, from sums over their runs.
 5. Corners: two lines meeting at an angle (between the legs, away from the corner) in
    ``[corner_min_angle_deg, corner_max_angle_deg]`` whose intersection lies within
    ``g_k = corner_max_gap_m + corner_gap_spacings * h_k`` of each line's nearer endpoint, h_k the
@@ -47,7 +58,9 @@ using 2D laser rangefinder", IROS 2005: split-and-merge; Borges & Aldon, J. Inte
    point can be several decimetres short of the true corner); the corner is the intersection
    ``A p = (rho_1, rho_2)``, ``A = [[cos a1, sin a1], [cos a2, sin a2]]``, and with
    ``d p / d rho_k = A^-1 e_k`` and ``d p / d alpha_k = -(t_k . p) A^-1 e_k`` its covariance is
-   ``J blockdiag(C_1, C_2) J^T`` (the two lines' points are independent).
+   ``J blockdiag(C_1, C_2) J^T`` (the two lines' points are independent), that is
+   ``sum_k (q_k^T C_k q_k) v_k v_k^T`` with ``v_k = A^-1 e_k`` and ``q_k = (-(t_k . p), 1)``.
+   Lines whose endpoints' bounding boxes, grown by the larger g_k, do not overlap are skipped.
 """
 
 from __future__ import annotations
@@ -137,48 +150,89 @@ class ScanFeatures:
     corners: tuple[CornerFeature, ...]
 
 
+Run = tuple[int, int]       # (start, end) indices of a run of points, inclusive
+
+
+def _cluster_bounds(ranges_m: FloatArray, increment_rad: float, beams: np.ndarray,
+                    xy: FloatArray, config: FeatureConfig) -> list[int]:
+    """Cluster c (step 2) is returns ``bounds[c]:bounds[c + 1]``, for the returns of
+    ``beams`` (beam indices, ascending) with their ranges and coordinates xy (2, n) in R."""
+    step = beams[1:] - beams[:-1]
+    dphi = step * increment_rad
+    lam = math.radians(config.breakpoint_incidence_deg)
+    bridged = config.max_gap_beams + 1          # longer steps break anyway: sin of these only
+    table = np.arange(bridged + 1) * increment_rad
+    small = np.minimum(step, bridged)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d_max = (np.minimum(ranges_m[:-1], ranges_m[1:]) * np.sin(table)[small]
+                 / np.sin(lam - table)[small])
+    d_max = d_max + config.breakpoint_sigmas * config.range_noise_m
+    gap_x, gap_y = xy[:, 1:] - xy[:, :-1]
+    jump = np.sqrt(gap_x * gap_x + gap_y * gap_y)                   # np.linalg.norm(gap, axis=1)
+    breaks = (step > bridged) | (dphi >= lam) | (jump > d_max)
+    return [0, *(np.flatnonzero(breaks) + 1).tolist(), len(beams)]
+
+
 def clusters(ranges_m: FloatArray, increment_rad: float, points_r: FloatArray,
              config: FeatureConfig) -> list[np.ndarray]:
     """Beam indices of each cluster of contiguous returns (step 2), in scan order."""
-    idx = np.flatnonzero(np.isfinite(ranges_m))
-    if len(idx) == 0:
+    beams = np.flatnonzero(np.isfinite(ranges_m))
+    if len(beams) == 0:
         return []
-    step = np.diff(idx)
-    dphi = step * increment_rad
-    lam = math.radians(config.breakpoint_incidence_deg)
-    r_near = np.minimum(ranges_m[idx[:-1]], ranges_m[idx[1:]])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d_max = r_near * np.sin(dphi) / np.sin(lam - dphi)
-    d_max = d_max + config.breakpoint_sigmas * config.range_noise_m
-    jump = np.linalg.norm(points_r[idx[1:]] - points_r[idx[:-1]], axis=1)
-    breaks = (step > config.max_gap_beams + 1) | (dphi >= lam) | (jump > d_max)
-    bounds = [0, *(np.flatnonzero(breaks) + 1).tolist(), len(idx)]
-    return [idx[start:end] for start, end in itertools.pairwise(bounds)]     # np.split
+    bounds = _cluster_bounds(ranges_m[beams], increment_rad, beams,
+                             points_r.take(beams, axis=0).T, config)
+    return [beams[start:end] for start, end in itertools.pairwise(bounds)]     # np.split
 
 
-def _chord_distances(points: FloatArray) -> FloatArray:
-    """Distance of each point (n, 2) from the chord through the first and last point."""
-    rel = points - points[0]
-    chord_x, chord_y = rel[-1].tolist()
-    length = math.hypot(chord_x, chord_y)
-    if length < 1e-12:
-        return np.hypot(rel[:, 0], rel[:, 1])
-    return np.abs(rel[:, 0] * chord_y - rel[:, 1] * chord_x) / length
+def _chord_distances(xy: FloatArray, runs: list[Run]) -> tuple[list[float], FloatArray]:
+    """For runs (in order, sharing at most an end point) of >= 3 points xy (2, n): the largest
+    distance of an inner point from the chord through the run's end points, and the distances
+    (n,) of all points (-1 for the first point of a run, 0 outside the runs)."""
+    k = len(runs)
+    ends = xy.take([start for start, _ in runs] + [end for _, end in runs], axis=1).tolist()
+    x0, y0, x1, y1 = ends[0][:k], ends[1][:k], ends[0][k:], ends[1][k:]
+    chord_x = [b - a for a, b in zip(x0, x1, strict=True)]
+    chord_y = [b - a for a, b in zip(y0, y1, strict=True)]
+    length = [math.hypot(cx, cy) for cx, cy in zip(chord_x, chord_y, strict=True)]
+    divisor = [1.0 if chord < 1e-12 else chord for chord in length]    # no chord: see below
+    rows = [[0.0] * (2 * k + 1) for _ in range(4)] + [[1.0] * (2 * k + 1)]
+    for row, values in zip(rows, (x0, y0, chord_x, chord_y, divisor), strict=True):
+        row[1::2] = values                  # per segment: gap, run but its last point, gap, ...
+    bounds = [0, *itertools.chain.from_iterable(runs), xy.shape[1]]
+    counts = [b - a for a, b in itertools.pairwise(bounds)]
+    x_0, y_0, c_x, c_y, lengths = np.repeat(np.array(rows), counts, axis=1)
+    rel_x, rel_y = xy[0] - x_0, xy[1] - y_0
+    dist = np.abs(rel_x * c_y - rel_y * c_x) / lengths
+    if divisor != length:                   # no chord: the distance from the first point
+        no_chord = [False] * (2 * k + 1)
+        no_chord[1::2] = [chord < 1e-12 for chord in length]
+        dist = np.where(np.repeat(no_chord, counts), np.hypot(rel_x, rel_y), dist)
+    dist[bounds[1:-1:2]] = -1.0                # the first point is no candidate either
+    return np.maximum.reduceat(dist, bounds[1:-1:2]).tolist(), dist
 
 
-def split(points: FloatArray, threshold_m: float) -> list[tuple[int, int]]:
-    """Iterative end-point fit: inclusive index runs (start, end), in order (step 3)."""
-    runs, stack = [], [(0, len(points) - 1)]
-    while stack:
-        start, end = stack.pop()
-        if end - start >= 2:
-            dist = _chord_distances(points[start:end + 1])
-            k = int(dist[1:-1].argmax()) + 1
-            if dist[k] > threshold_m:
-                stack += [(start + k, end), (start, start + k)]
+def _split_runs(xy: FloatArray, runs: list[Run], threshold_m: float) -> list[Run]:
+    """Iterative end-point fit of runs (in order) of points xy (2, n), all runs of one depth at
+    once: the runs it leaves, in order (step 3)."""
+    done = [(start, end) for start, end in runs if end - start < 2]
+    todo = [(start, end) for start, end in runs if end - start >= 2]
+    while todo:
+        best, dist = _chord_distances(xy, todo)
+        deeper = []
+        for (start, end), farthest in zip(todo, best, strict=True):
+            if farthest <= threshold_m:
+                done.append((start, end))
                 continue
-        runs.append((start, end))
-    return runs
+            k = start + int(dist[start:end].argmax())          # the first farthest point,
+            for half in ((start, k), (k, end)):                 # which belongs to both halves
+                (deeper if half[1] - half[0] >= 2 else done).append(half)
+        todo = deeper
+    return sorted(done)
+
+
+def split(points: FloatArray, threshold_m: float) -> list[Run]:
+    """Iterative end-point fit: inclusive index runs (start, end), in order (step 3)."""
+    return _split_runs(np.array(points.T), [(0, len(points) - 1)], threshold_m)
 
 
 Line = tuple[float, float]      # (alpha rad, rho m), Hessian normal form in R
@@ -193,61 +247,90 @@ def _tls(cx: float, cy: float, sxx: float, syy: float, sxy: float) -> Line:
     return (alpha - 2.0 * math.pi if alpha > math.pi else alpha), rho
 
 
-def fit_line(points_r: FloatArray) -> Line:
-    """Total-least-squares line (alpha rad, rho m), rho >= 0, through points (n >= 2, 2)."""
-    c = points_r.sum(axis=0) / len(points_r)
-    d = points_r - c
-    (sxx, sxy), (_, syy) = (d.T @ d).tolist()
-    return _tls(float(c[0]), float(c[1]), sxx, syy, sxy)
+def _normal(line: Line) -> list[float]:
+    return [math.cos(line[0]), math.sin(line[0])]
 
 
-def _residuals(points_r: FloatArray, line: Line) -> FloatArray:
-    """Signed distances of points (n, 2) from a line."""
-    alpha, rho = line
-    return points_r @ np.array([math.cos(alpha), math.sin(alpha)]) - rho
+Prefix = tuple[list[float], FloatArray]    # a cluster's mean, prefix sums (n + 1, 5) about it
+
+
+def _prefix_moments(xy: FloatArray, clusters: list[Run]) -> list[Prefix]:
+    """For RunFits of each cluster of points xy (2, n): its mean, and the prefix sums of x, y,
+    xx, yy, xy about the mean, from 0; all clusters at once, each zero-padded to one length
+    and summed in order."""
+    n = [end - start + 1 for start, end in clusters]
+    cols = np.arange(max(n))
+    coords = xy.take(np.array([start for start, _ in clusters])[:, None] + cols, axis=1,
+                     mode="clip")
+    coords[:, cols >= np.array(n)[:, None]] = 0.0
+    origins = coords.cumsum(axis=2)[:, :, -1] / n                     # points.mean(axis=0)
+    moments = np.zeros((5, len(n), len(cols) + 1))
+    d = moments[:2, :, 1:]
+    np.subtract(coords, origins[:, :, None], out=d)
+    np.multiply(d, d, out=moments[2:4, :, 1:])
+    np.multiply(d[0], d[1], out=moments[4, :, 1:])
+    cum = moments.cumsum(axis=2).transpose(1, 2, 0).copy()          # (K, width + 1, 5)
+    return [(origin, cum[k, :m + 1])
+            for k, (origin, m) in enumerate(zip(origins.T.tolist(), n, strict=True))]
 
 
 class RunFits:
     """The TLS line of any run of one cluster's points in O(1), from prefix sums of moments.
 
-    The points are centred on their mean first, which keeps the sums well conditioned.
+    The points are centred on their mean first, which keeps the sums well conditioned. The
+    cluster may be points[first:] of a larger array; runs are in that array's indices.
     """
 
-    def __init__(self, points_r: FloatArray) -> None:
+    def __init__(self, points_r: FloatArray, prefix: Prefix | None = None,
+                 first: int = 0) -> None:
         self.points = points_r
-        origin = points_r.mean(axis=0)
-        self._origin = origin.tolist()
-        d = points_r - origin
-        moments = np.zeros((len(d) + 1, 5))       # a zero row, then x, y, xx, yy, xy per point
-        moments[1:, :2] = d
-        moments[1:, 2:4] = d * d
-        moments[1:, 4] = d[:, 0] * d[:, 1]
-        self._cum = moments.cumsum(axis=0)
+        self._origin, self._cum = prefix or _prefix_moments(np.array(points_r.T),
+                                                            [(0, len(points_r) - 1)])[0]
+        self._first = first
+        self._fits: dict[Run, bool] = {}
+
+    def _moments(self, start: int, end: int) -> tuple[int, float, float, float, float, float]:
+        """Count, centroid (about the mean) and central second moments of a run."""
+        n = end - start + 1
+        ax, ay, axx, ayy, axy = self._cum[end + 1 - self._first].tolist()
+        bx, by, bxx, byy, bxy = self._cum[start - self._first].tolist()
+        cx, cy = (ax - bx) / n, (ay - by) / n
+        return (n, cx, cy, (axx - bxx) - n * cx * cx, (ayy - byy) - n * cy * cy,
+                (axy - bxy) - n * cx * cy)
 
     def line(self, start: int, end: int) -> Line:
         """TLS line through points[start..end] (inclusive)."""
-        n = end - start + 1
-        sx, sy, sxx, syy, sxy = (self._cum[end + 1] - self._cum[start]).tolist()
-        cx, cy = sx / n, sy / n
+        _, cx, cy, sxx, syy, sxy = self._moments(start, end)
         ox, oy = self._origin
-        return _tls(cx + ox, cy + oy, sxx - n * cx * cx, syy - n * cy * cy, sxy - n * cx * cy)
+        return _tls(cx + ox, cy + oy, sxx, syy, sxy)
 
-    def residuals(self, line: Line, start: int, end: int) -> FloatArray:
-        return _residuals(self.points[start:end + 1], line)
+    def fits(self, start: int, end: int, threshold_m: float) -> bool:
+        """Whether every point of points[start..end] is within threshold_m of their TLS line.
 
-    def max_residual(self, start: int, end: int) -> float:
-        """Largest distance of points[start..end] from their own TLS line."""
-        return float(np.maximum.reduce(np.abs(self.residuals(self.line(start, end), start, end))))
+        The squared distances from the TLS line add up to the smaller eigenvalue of the scatter
+        (from any line, to at least that), so a mean square above threshold_m^2 (with a margin
+        far above round-off) settles it without the residuals. Answers are remembered.
+        """
+        if (start, end) not in self._fits:
+            n, cx, cy, sxx, syy, sxy = self._moments(start, end)
+            lam_min = 0.5 * (sxx + syy - math.hypot(sxx - syy, 2.0 * sxy))
+            if lam_min > 1.0001 * n * threshold_m * threshold_m:
+                self._fits[start, end] = False
+            else:
+                ox, oy = self._origin
+                alpha, rho = _tls(cx + ox, cy + oy, sxx, syy, sxy)
+                d = self.points[start:end + 1] @ [math.cos(alpha), math.sin(alpha)] - rho
+                self._fits[start, end] = float(np.abs(d).max()) <= threshold_m
+        return self._fits[start, end]
 
 
-def merge(fits: RunFits, runs: list[tuple[int, int]],
-          threshold_m: float) -> list[tuple[int, int]]:
+def merge(fits: RunFits, runs: list[Run], threshold_m: float) -> list[Run]:
     """Join adjacent runs while the line through their union fits every point (step 3)."""
     runs = list(runs)
     i = 0
     while i < len(runs) - 1:
         start, end = runs[i][0], runs[i + 1][1]
-        if fits.max_residual(start, end) <= threshold_m:
+        if fits.fits(start, end, threshold_m):
             runs[i:i + 2] = [(start, end)]
             i = max(i - 1, 0)
         else:
@@ -255,7 +338,34 @@ def merge(fits: RunFits, runs: list[tuple[int, int]],
     return runs
 
 
-def refine_breaks(fits: RunFits, runs: list[tuple[int, int]]) -> list[tuple[int, int]]:
+def _refinable(first: Run, second: Run) -> bool:
+    """Whether two runs are adjacent, with enough points for two lines of >= 2 each."""
+    (s_a, e_a), (s_b, e_b) = first, second
+    return not (s_b > e_a + 1 or e_a - s_a < 1 or e_b - s_b < 1 or e_b - s_a < 3)
+
+
+def _crossovers(points_r: FloatArray, unions: list[Run],
+                lines: list[tuple[Line, Line]]) -> list[int]:
+    """For unions of two adjacent runs A and B of points (n, 2) and the lines fitted to them:
+    the last point k of A (counted from the union's start) minimising ``sum_{i <= k} d_A(i)^2
+    + sum_{i > k} d_B(i)^2``, each keeping >= 2 points; all unions at once."""
+    n = [end - start + 1 for start, end in unions]
+    if len(unions) == 1:
+        union = points_r[unions[0][0]:unions[0][1] + 1][None]
+    else:                                                 # (K, width, 2), any points beyond
+        union = points_r.take(np.array([start for start, _ in unions])[:, None]
+                              + np.arange(max(n)), axis=0, mode="clip")
+    normals = np.array([[_normal(a), _normal(b)] for a, b in lines])     # (K, line, 2)
+    rho = np.array([[a[1], b[1]] for a, b in lines])
+    d_a = (np.matvec(union, normals[:, 0]) - rho[:, :1]) ** 2
+    d_b = (np.matvec(union, normals[:, 1]) - rho[:, 1:]) ** 2
+    total_b = [np.add.reduce(row[:m]) for row, m in zip(d_b, n, strict=True)]
+    cost = d_a.cumsum(axis=1) + (np.array(total_b)[:, None] - d_b.cumsum(axis=1))
+    return [int(row[1:m - 2].argmin()) + 1                  # A takes the union's [:k + 1]
+            for row, m in zip(cost, n, strict=True)]
+
+
+def refine_breaks(fits: RunFits, runs: list[Run]) -> list[Run]:
     """Move each break between adjacent runs to where the two fitted lines cross over (3b).
 
     For runs A = [s_a, e_a] and B = [s_b, e_b] (sharing or touching at the break), the new last
@@ -265,23 +375,16 @@ def refine_breaks(fits: RunFits, runs: list[tuple[int, int]]) -> list[tuple[int,
     runs = list(runs)
     for i in range(len(runs) - 1):
         (s_a, e_a), (s_b, e_b) = runs[i], runs[i + 1]
-        if s_b > e_a + 1 or e_a - s_a < 1 or e_b - s_b < 1 or e_b - s_a < 3:
-            continue            # not adjacent, or too few points for two lines of >= 2
-        d_a = fits.residuals(fits.line(s_a, e_a), s_a, e_b) ** 2
-        d_b = fits.residuals(fits.line(s_b, e_b), s_a, e_b) ** 2
-        cost = d_a.cumsum() + (np.add.reduce(d_b) - d_b.cumsum())   # A takes the union's [:k + 1]
-        k = int(cost[1:-2].argmin()) + 1                            # each keeps >= 2 points
-        runs[i], runs[i + 1] = (s_a, s_a + k), (s_a + k + 1, e_b)
+        if _refinable(runs[i], runs[i + 1]):
+            (k,) = _crossovers(fits.points, [(s_a, e_b)],
+                               [(fits.line(s_a, e_a), fits.line(s_b, e_b))])
+            runs[i], runs[i + 1] = (s_a, s_a + k), (s_a + k + 1, e_b)
     return runs
 
 
-def segment_cluster(points_r: FloatArray, threshold_m: float,
-                    max_rounds: int = 4) -> list[tuple[int, int]]:
-    """Split, then merge and refine until nothing more merges (step 3)."""
-    runs = split(points_r, threshold_m)
-    if len(runs) == 1:
-        return runs
-    fits = RunFits(points_r)
+def _merge_and_refine(fits: RunFits, runs: list[Run], threshold_m: float,
+                      max_rounds: int) -> list[Run]:
+    """Merge and refine until nothing more merges (step 3)."""
     runs = refine_breaks(fits, merge(fits, runs, threshold_m))
     for _ in range(max_rounds):
         merged = merge(fits, runs, threshold_m)
@@ -291,121 +394,261 @@ def segment_cluster(points_r: FloatArray, threshold_m: float,
     return runs
 
 
+def _by_cluster(runs: list[Run], clusters: list[Run]) -> list[list[Run]]:
+    """The runs (in order) of each cluster (in order)."""
+    groups: list[list[Run]] = [[] for _ in clusters]
+    k = 0
+    for run in runs:
+        while run[0] > clusters[k][1]:
+            k += 1
+        groups[k].append(run)
+    return groups
+
+
+def segment_clusters(points_r: FloatArray, xy: FloatArray, clusters: list[Run],
+                     threshold_m: float, max_rounds: int = 4) -> list[Run]:
+    """Split, then merge and refine until nothing more merges (step 3): the runs of clusters
+    (start, end) (in order) of points (n, 2) (and xy, their transpose), in order.
+
+    A cluster split in two (mostly a corner) settles in one round: its two runs merge, or the
+    break between them is refined and they still do not; those refinements are done together.
+    """
+    groups = _by_cluster(_split_runs(xy, clusters, threshold_m), clusters)
+    split_up = [k for k, runs in enumerate(groups) if len(runs) > 1]
+    if not split_up:
+        return [runs[0] for runs in groups]
+    pairs: list[tuple[int, Run, tuple[Line, Line]]] = []
+    for k, prefix in zip(split_up, _prefix_moments(xy, [clusters[k] for k in split_up]),
+                         strict=True):
+        fits, runs = RunFits(points_r, prefix, clusters[k][0]), groups[k]
+        if len(runs) > 2:
+            groups[k] = _merge_and_refine(fits, runs, threshold_m, max_rounds)
+        elif fits.fits(runs[0][0], runs[1][1], threshold_m):
+            groups[k] = [(runs[0][0], runs[1][1])]
+        elif _refinable(*runs):
+            pairs.append((k, (runs[0][0], runs[1][1]), (fits.line(*runs[0]), fits.line(*runs[1]))))
+    if pairs:
+        cuts = _crossovers(points_r, [union for _, union, _ in pairs], [ab for _, _, ab in pairs])
+        for (k, (start, end), _), cut in zip(pairs, cuts, strict=True):
+            groups[k] = [(start, start + cut), (start + cut + 1, end)]
+    return [run for runs in groups for run in runs]
+
+
+def segment_cluster(points_r: FloatArray, threshold_m: float, max_rounds: int = 4) -> list[Run]:
+    """Split, then merge and refine until nothing more merges (step 3)."""
+    return segment_clusters(points_r, np.array(points_r.T), [(0, len(points_r) - 1)],
+                            threshold_m, max_rounds)
+
+
+class _Rows:
+    """Runs (start, end) of the columns of arrays, their columns concatenated."""
+
+    def __init__(self, runs: list[Run]) -> None:
+        self.n = [end - start + 1 for start, end in runs]
+        self.first = list(itertools.accumulate(self.n, initial=0))[:-1]   # where each begins
+        self.run = np.repeat(np.arange(len(runs)), self.n)             # the run of each
+        self.columns = np.arange(len(self.run)) + np.repeat(
+            [start - first for (start, _), first in zip(runs, self.first, strict=True)], self.n)
+
+    def sums(self, values: FloatArray) -> FloatArray:
+        """Sums (k, R) over each run of values (k, columns)."""
+        return np.add.reduceat(values, self.first, axis=1)
+
+
+def _fit_lines(xy: FloatArray, rows: _Rows) -> tuple[list[Line], FloatArray, FloatArray]:
+    """The TLS lines through runs of points xy (2, n), their centroids (2, R), and their
+    points about the centroids (2, columns of the runs)."""
+    points = xy.take(rows.columns, axis=1)
+    centroids = rows.sums(points) / rows.n
+    d = points - centroids[:, rows.run]
+    scatter = rows.sums(np.array([d[0] * d[0], d[1] * d[1], d[0] * d[1]])).T.tolist()
+    lines = [_tls(cx, cy, sxx, syy, sxy) for (cx, cy), (sxx, syy, sxy)
+             in zip(centroids.T.tolist(), scatter, strict=True)]
+    return lines, centroids, d
+
+
+def fit_line(points_r: FloatArray) -> Line:
+    """Total-least-squares line (alpha rad, rho m), rho >= 0, through points (n >= 2, 2)."""
+    (line,), _, _ = _fit_lines(np.array(points_r.T), _Rows([(0, len(points_r) - 1)]))
+    return line
+
+
+def _covariances(centred: FloatArray, dirs: FloatArray, rows: _Rows, alphas: FloatArray,
+                 centroids: FloatArray, range_noise_m: float) -> FloatArray:
+    """First-order covariances (R, 2, 2) of the TLS (alpha, rho) of runs from range noise
+    (step 4), from their points about their centroids (2, R) and their beam directions
+    (2, columns of the runs).
+
+    With ``c_i = s_i - s_bar = t . (p_i - centroid)`` and ``w_i = sigma_r^2 (n . u_i)^2``, the
+    sums over a_i and b_i reduce to ``S_ss = sum c_i^2`` and ``W_k = sum w_i c_i^k`` per line.
+    """
+    cos_a, sin_a = np.cos(alphas), np.sin(alphas)
+    s_bar = centroids[1] * cos_a - centroids[0] * sin_a
+    cos_a, sin_a = cos_a[rows.run], sin_a[rows.run]
+    c = centred[1] * cos_a - centred[0] * sin_a
+    w = range_noise_m * (dirs[0] * cos_a + dirs[1] * sin_a)
+    w *= w
+    wc = w * c
+    s_ss, w_0, w_1, w_2 = rows.sums(np.array([c * c, w, wc, wc * c]))
+    n = np.array(rows.n)
+    var_alpha = w_2 / (s_ss * s_ss)                                     # sum w a^2
+    cov = s_bar * var_alpha - w_1 / (n * s_ss)                          # sum w a b
+    var_rho = w_0 / (n * n) - 2.0 * s_bar * w_1 / (n * s_ss) + s_bar * s_bar * var_alpha
+    return np.array([var_alpha, cov, cov, var_rho]).T.reshape(-1, 2, 2)
+
+
 def line_covariance(points_r: FloatArray, beam_dirs_r: FloatArray, alpha_rad: float,
                     range_noise_m: float) -> FloatArray:
     """First-order covariance (2, 2) of the TLS (alpha, rho) from range noise (step 4)."""
-    cos_a, sin_a = math.cos(alpha_rad), math.sin(alpha_rad)
-    s = points_r @ np.array([-sin_a, cos_a])
-    s_bar = float(np.add.reduce(s)) / len(s)                  # s.mean()
-    centred = s - s_bar
-    a = -centred / float(centred @ centred)
-    b = 1.0 / len(s) + s_bar * a
-    var = (range_noise_m * (beam_dirs_r @ np.array([cos_a, sin_a]))) ** 2
-    ab = np.array([a, b])
-    return (ab * var) @ ab.T
+    centroid = points_r.mean(axis=0)
+    return _covariances((points_r - centroid).T, beam_dirs_r.T, _Rows([(0, len(points_r) - 1)]),
+                        np.array([alpha_rad]), centroid[:, None], range_noise_m)[0]
 
 
-def _line_feature(points_r: FloatArray, dirs_r: FloatArray,
-                  config: FeatureConfig) -> LineFeature | None:
-    """The line through points (n, 2), or None if its segment is shorter than min_length_m."""
-    alpha, rho = fit_line(points_r)
-    normal = np.array([math.cos(alpha), math.sin(alpha)])
-    ends = points_r[[0, -1]]
-    ends = ends - (ends @ normal - rho)[:, None] * normal
-    if math.dist(*ends.tolist()) < config.min_length_m:
-        return None
-    cov = line_covariance(points_r, dirs_r, alpha, config.range_noise_m)
-    first, second, last_but_one, last = points_r[[0, 1, -2, -1]].tolist()
-    spacing = (math.dist(first, second), math.dist(last, last_but_one))
-    return LineFeature(alpha, rho, _readonly(cov), _readonly(ends), len(points_r), spacing)
+def _line_features(points_r: FloatArray, xy: FloatArray, dirs: FloatArray, runs: list[Run],
+                   config: FeatureConfig) -> tuple[LineFeature, ...]:
+    """The lines through runs of points (n, 2) (and xy (2, n), beam directions (2, n)) whose
+    segments are at least min_length_m long (step 4)."""
+    rows = _Rows(runs)
+    lines, centroids, centred = _fit_lines(xy, rows)
+    normals = np.array([_normal(line) for line in lines])
+    ends = points_r.take(runs, axis=0)                                 # (R, 2 ends, 2)
+    off = np.matvec(ends, normals) - np.array([rho for _, rho in lines])[:, None]
+    ends = _readonly(ends - off[:, :, None] * normals[:, None, :])     # projected on the lines
+    covs = _readonly(_covariances(centred, dirs.take(rows.columns, axis=1), rows,
+                                  np.array([alpha for alpha, _ in lines]), centroids,
+                                  config.range_noise_m))
+    nearby = points_r.take([(start, start + 1, end - 1, end) for start, end in runs],
+                           axis=0).tolist()
+    return tuple(
+        LineFeature(alpha, rho, cov, ends_k, n,
+                    (math.dist(first, second), math.dist(last, last_but_one)))
+        for n, (alpha, rho), cov, ends_k, end_points, (first, second, last_but_one, last)
+        in zip(rows.n, lines, covs, ends, ends.tolist(), nearby, strict=True)
+        if math.dist(*end_points) >= config.min_length_m)
 
 
 def extract_lines(scan: LaserScan, mount: LaserMount,
                   config: FeatureConfig) -> tuple[LineFeature, ...]:
     """The line features (steps 1-4) of one scan, in R, in scan order."""
-    points_r = scan.points_r(mount)
-    phi_r = scan.angles_rad + mount.yaw_rad
-    dirs_r = np.stack([np.cos(phi_r), np.sin(phi_r)], axis=1)
-    lines = []
-    for beams in clusters(scan.ranges_m, scan.angle_increment_rad, points_r, config):
-        if len(beams) < config.min_points:
-            continue
-        pts, dirs = points_r[beams], dirs_r[beams]
-        for start, end in segment_cluster(pts, config.split_distance_m):
-            if end - start + 1 < config.min_points:
-                continue
-            line = _line_feature(pts[start:end + 1], dirs[start:end + 1], config)
-            if line is not None:
-                lines.append(line)
-    return tuple(lines)
+    beams = np.flatnonzero(np.isfinite(scan.ranges_m))
+    if len(beams) == 0:
+        return ()
+    points = scan.points_r(mount).take(beams, axis=0)                  # (n, 2), the returns
+    xy = np.array(points.T)
+    ranges = scan.ranges_m[beams]
+    bounds = _cluster_bounds(ranges, scan.angle_increment_rad, beams, xy, config)
+    clusters = [(first, stop - 1) for first, stop in itertools.pairwise(bounds)
+                if stop - first >= config.min_points]
+    runs = [(start, end) for start, end in segment_clusters(points, xy, clusters,
+                                                            config.split_distance_m)
+            if end - start + 1 >= config.min_points] if clusters else []
+    if not runs:
+        return ()
+    dirs = (xy - [[mount.x_m], [mount.y_m]]) / ranges                  # u_i, as p_i = r_i u_i + t
+    return _line_features(points, xy, dirs, runs, config)
+
+
+def _allowed_gaps(line: LineFeature, config: FeatureConfig) -> tuple[float, float]:
+    """How far the corner may lie from each endpoint of the line, m."""
+    first, last = line.end_spacing_m
+    return (config.corner_max_gap_m + config.corner_gap_spacings * first,
+            config.corner_max_gap_m + config.corner_gap_spacings * last)
+
+
+def _dist(p: list[float], q: list[float]) -> float:
+    dx, dy = p[0] - q[0], p[1] - q[1]
+    return math.sqrt(dx * dx + dy * dy)                        # np.linalg.norm(p - q)
+
+
+def _nearest_ends(first: list[list[float]], second: list[list[float]]) -> tuple[float, int, int]:
+    """Distance between the nearest endpoints of two segments, and which ends they are (the
+    first pair of (0, 0), (0, 1), (1, 0), (1, 1) if tied)."""
+    gaps = (_dist(first[0], second[0]), _dist(first[0], second[1]),
+            _dist(first[1], second[0]), _dist(first[1], second[1]))
+    k = 0
+    for m in (1, 2, 3):
+        if gaps[m] < gaps[k]:
+            k = m
+    return gaps[k], k >> 1, k & 1
+
+
+def _reach_box(ends: list[list[float]], allowed: tuple[float, float]) -> tuple[float, ...]:
+    """The endpoints' bounding box grown by the larger allowed gap (and a margin for
+    round-off): the endpoints of lines whose boxes are apart are farther than their gaps."""
+    (x0, y0), (x1, y1) = ends
+    reach = 1.000001 * (allowed[0] if allowed[0] > allowed[1] else allowed[1])
+    return ((x0 if x0 < x1 else x1) - reach, (x1 if x0 < x1 else x0) + reach,
+            (y0 if y0 < y1 else y1) - reach, (y1 if y0 < y1 else y0) + reach)
+
+
+def _leg_direction(ends: list[list[float]], end: int) -> tuple[float, float]:
+    """Unit vector along the segment from endpoint ``end`` towards the other one."""
+    (x0, y0), (x1, y1) = ends[end], ends[1 - end]
+    dx, dy = x1 - x0, y1 - y0
+    length = math.sqrt(dx * dx + dy * dy)
+    return dx / length, dy / length
 
 
 def intersect(first: LineFeature, second: LineFeature) -> tuple[FloatArray, FloatArray]:
-    """Intersection point (2,) of two lines in R and its covariance (2, 2) (step 5)."""
-    a1, a2 = first.alpha_rad, second.alpha_rad
-    A = np.array([[math.cos(a1), math.sin(a1)], [math.cos(a2), math.sin(a2)]])
-    A_inv = np.linalg.inv(A)
-    p = A_inv @ np.array([first.rho_m, second.rho_m])
-    along = [float(p @ [-math.sin(a), math.cos(a)]) for a in (a1, a2)]
-    # columns: -along_1 A^-1 e_1, A^-1 e_1, -along_2 A^-1 e_2, A^-1 e_2
-    J = A_inv[:, [0, 0, 1, 1]] * np.array([-along[0], 1.0, -along[1], 1.0])
-    C = np.zeros((4, 4))
-    C[:2, :2], C[2:, 2:] = first.cov, second.cov
-    return p, J @ C @ J.T
+    """Intersection point (2,) of two lines in R and its covariance (2, 2) (step 5).
+
+    With ``v_k = A^-1 e_k`` the columns of J are ``-(t_k . p) v_k`` and ``v_k``, so the
+    covariance is ``sum_k (q_k^T C_k q_k) v_k v_k^T``, ``q_k = (-(t_k . p), 1)``.
+    """
+    c1, s1 = math.cos(first.alpha_rad), math.sin(first.alpha_rad)
+    c2, s2 = math.cos(second.alpha_rad), math.sin(second.alpha_rad)
+    det = c1 * s2 - s1 * c2
+    v1, v2 = (s2 / det, -c2 / det), (-s1 / det, c1 / det)               # the columns of A^-1
+    px = first.rho_m * v1[0] + second.rho_m * v2[0]
+    py = first.rho_m * v1[1] + second.rho_m * v2[1]
+    xx = xy = yy = 0.0
+    for (vx, vy), c, s, line in ((v1, c1, s1, first), (v2, c2, s2, second)):
+        along = py * c - px * s                                          # t_k . p
+        (var_a, cov_ar), (_, var_r) = line.cov.tolist()
+        var = along * along * var_a - 2.0 * along * cov_ar + var_r       # q_k^T C_k q_k
+        xx, xy, yy = xx + var * vx * vx, xy + var * vx * vy, yy + var * vy * vy
+    return np.array([px, py]), np.array([[xx, xy], [xy, yy]])
 
 
-def _leg_direction(line: LineFeature, end: int) -> FloatArray:
-    """Unit vector along the segment from endpoint ``end`` towards the other one."""
-    d = line.endpoints_r[1 - end] - line.endpoints_r[end]
-    return d / math.sqrt(d @ d)                                # np.linalg.norm(d)
-
-
-def _allowed_gap(line: LineFeature, end: int, config: FeatureConfig) -> float:
-    """How far the corner may lie from this endpoint of the line, m."""
-    return config.corner_max_gap_m + config.corner_gap_spacings * line.end_spacing_m[end]
-
-
-def _corner_pair(first: LineFeature, second: LineFeature, end_i: int, end_j: int,
-                 config: FeatureConfig) -> tuple[FloatArray, FloatArray, float] | None:
-    """Point, covariance and leg angle if two lines meeting at these endpoints form a corner."""
+def _corner(lines: tuple[LineFeature, ...] | list[LineFeature], ends: list[list[list[float]]],
+            i: int, j: int, config: FeatureConfig) -> CornerFeature | None:
+    """The corner between lines i and j, if they form one (step 5)."""
+    first, second = lines[i], lines[j]
+    gap, end_i, end_j = _nearest_ends(ends[i], ends[j])
+    allowed_i = _allowed_gaps(first, config)[end_i]
+    allowed_j = _allowed_gaps(second, config)[end_j]
+    if gap > allowed_i + allowed_j:
+        return None                                          # the segments do not nearly meet
     if abs(math.sin(first.alpha_rad - second.alpha_rad)) < 1e-6:
-        return None                                              # (anti)parallel: no corner
-    cos_angle = float(_leg_direction(first, end_i) @ _leg_direction(second, end_j))
-    angle = math.acos(max(-1.0, min(1.0, cos_angle)))
+        return None                                          # (anti)parallel: no corner
+    (xi, yi), (xj, yj) = _leg_direction(ends[i], end_i), _leg_direction(ends[j], end_j)
+    angle = math.acos(max(-1.0, min(1.0, xi * xj + yi * yj)))
     if not (math.radians(config.corner_min_angle_deg) <= angle
             <= math.radians(config.corner_max_angle_deg)):
         return None
     point, cov = intersect(first, second)
     p = point.tolist()
-    if (math.dist(p, first.endpoints_r[end_i].tolist()) > _allowed_gap(first, end_i, config)
-            or math.dist(p, second.endpoints_r[end_j].tolist())
-            > _allowed_gap(second, end_j, config)):
+    if _dist(p, ends[i][end_i]) > allowed_i or _dist(p, ends[j][end_j]) > allowed_j:
         return None
-    return point, cov, angle
+    return CornerFeature(_readonly(point), _readonly(cov), (i, j), angle)
 
 
 def find_corners(lines: tuple[LineFeature, ...] | list[LineFeature],
                  config: FeatureConfig) -> tuple[CornerFeature, ...]:
     """Corners (step 5) between every pair of lines whose endpoints nearly meet."""
-    if len(lines) < 2:
-        return ()
-    n = len(lines)
-    ends = np.stack([line.endpoints_r for line in lines])              # (L, 2 ends, 2)
-    gaps = np.linalg.norm(ends[:, None, :, None, :] - ends[None, :, None, :, :], axis=-1)
-    nearest = gaps.reshape(n, n, 4).argmin(axis=2)                     # (L, L): end_i * 2 + end_j
-    end_i, end_j = np.divmod(nearest, 2)
-    allowed = (config.corner_max_gap_m                                 # _allowed_gap, (L, 2 ends)
-               + config.corner_gap_spacings * np.array([line.end_spacing_m for line in lines]))
-    rows, cols = np.indices((n, n))
-    reach = allowed[rows, end_i] + allowed[cols, end_j]
-    close = np.triu(gaps.reshape(n, n, 4)[rows, cols, nearest] <= reach, k=1)
+    ends = [line.endpoints_r.tolist() for line in lines]
+    boxes = [_reach_box(e, _allowed_gaps(line, config)) for e, line in zip(ends, lines,
+                                                                            strict=True)]
     corners = []
-    for i, j in zip(*np.nonzero(close), strict=True):
-        found = _corner_pair(lines[i], lines[j], int(end_i[i, j]), int(end_j[i, j]), config)
-        if found is not None:
-            point, cov, angle = found
-            corners.append(CornerFeature(_readonly(point), _readonly(cov), (int(i), int(j)),
-                                         angle))
+    for i, (x_lo, x_hi, y_lo, y_hi) in enumerate(boxes):
+        for j in range(i + 1, len(lines)):
+            x2_lo, x2_hi, y2_lo, y2_hi = boxes[j]
+            if x2_lo > x_hi or x_lo > x2_hi or y2_lo > y_hi or y_lo > y2_hi:
+                continue                                     # cheap test: far apart
+            corner = _corner(lines, ends, i, j, config)
+            if corner is not None:
+                corners.append(corner)
     return tuple(corners)
 
 

@@ -1,6 +1,7 @@
 """Split-and-merge lines and corners from simulated S300 scans: accuracy against the known
 geometry, line counts (no spurious splits at 1 cm noise), and consistent covariances (NEES)."""
 
+import itertools
 import math
 
 import numpy as np
@@ -16,9 +17,12 @@ from navstack.features import (
     extract_features,
     find_corners,
     fit_line,
+    intersect,
     line_covariance,
     merge,
     refine_breaks,
+    segment_cluster,
+    segment_clusters,
     split,
 )
 from navstack.geometry import Pose2D, wrap_angle
@@ -231,3 +235,94 @@ def test_refine_breaks_leaves_a_three_point_union_alone():
     points = np.array([[0.0, 1.0], [0.5, 1.0], [0.5, 1.5]])
     fits = RunFits(points)
     assert refine_breaks(fits, [(0, 1), (1, 2)]) == [(0, 1), (1, 2)]
+
+
+def _polyline(rng: np.random.Generator, legs: int) -> np.ndarray:
+    """Noisy points along a random polyline of a few legs (corners and shallow bends)."""
+    vertices = np.cumsum(rng.uniform(-1.5, 1.5, size=(legs + 1, 2)), axis=0)
+    points = np.concatenate([np.linspace(vertices[i], vertices[i + 1], rng.integers(4, 40),
+                                         endpoint=False) for i in range(legs)])
+    return points + rng.normal(0.0, 0.01, points.shape)
+
+
+def test_clusters_are_segmented_together_as_one_by_one():
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        parts = [_polyline(rng, int(rng.integers(1, 5))) for _ in range(int(rng.integers(1, 6)))]
+        points = np.concatenate(parts)
+        bounds = np.cumsum([0, *map(len, parts)])
+        together = segment_clusters(points, np.array(points.T),
+                                    [(a, b - 1) for a, b in itertools.pairwise(bounds)], 0.05)
+        one_by_one = [(a + s, a + e) for a, b in itertools.pairwise(bounds)
+                      for s, e in segment_cluster(points[a:b], 0.05)]
+        assert together == one_by_one
+
+
+def _end_point_fit(points: np.ndarray, threshold_m: float) -> list[tuple[int, int]]:
+    """The iterative end-point fit written out plainly, one run at a time."""
+    runs, stack = [], [(0, len(points) - 1)]
+    while stack:
+        start, end = stack.pop()
+        if end - start >= 2:
+            rel = points[start:end + 1] - points[start]
+            chord = rel[-1]
+            dist = np.abs(rel[:, 0] * chord[1] - rel[:, 1] * chord[0]) / math.hypot(*chord)
+            k = int(dist[1:-1].argmax()) + 1
+            if dist[k] > threshold_m:
+                stack += [(start + k, end), (start, start + k)]
+                continue
+        runs.append((start, end))
+    return runs
+
+
+def test_split_is_the_iterative_end_point_fit():
+    rng = np.random.default_rng(6)
+    for _ in range(60):
+        points = _polyline(rng, int(rng.integers(1, 6)))
+        assert split(points, 0.05) == _end_point_fit(points, 0.05)
+
+
+def test_merge_test_agrees_with_the_residuals():
+    # the eigenvalue shortcut must only ever answer what the residuals would
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        points = _polyline(rng, int(rng.integers(1, 4)))
+        fits = RunFits(points)
+        for start, end in rng.integers(0, len(points), size=(20, 2)):
+            start, end = sorted((int(start), int(end)))
+            if end - start < 2:
+                continue
+            alpha, rho = fits.line(start, end)
+            worst = np.abs(points[start:end + 1] @ [math.cos(alpha), math.sin(alpha)] - rho).max()
+            assert fits.fits(start, end, 0.05) == (worst <= 0.05)
+
+
+def test_line_covariance_is_the_sum_over_the_points():
+    rng = np.random.default_rng(5)
+    s = np.sort(rng.uniform(-2.0, 3.0, 30))
+    alpha = 0.7
+    n, t = np.array([math.cos(alpha), math.sin(alpha)]), np.array([-math.sin(alpha),
+                                                                   math.cos(alpha)])
+    points = 4.0 * n + s[:, None] * t
+    beams = rng.uniform(-1.0, 1.0, size=(30, 2))
+    dirs = beams / np.linalg.norm(beams, axis=1)[:, None]
+    along = points @ t
+    a = -(along - along.mean()) / ((along - along.mean()) ** 2).sum()
+    b = 1.0 / len(along) + along.mean() * a
+    w = (0.01 * (dirs @ n)) ** 2
+    expected = np.einsum("i,ki,li->kl", w, np.array([a, b]), np.array([a, b]))
+    np.testing.assert_allclose(line_covariance(points, dirs, alpha, 0.01), expected, rtol=1e-12)
+
+
+def test_corner_covariance_is_j_c_jt():
+    first = LineFeature(0.3, 2.0, np.array([[2e-6, 3e-7], [3e-7, 4e-6]]), np.zeros((2, 2)), 20)
+    second = LineFeature(1.9, 1.5, np.array([[5e-6, -1e-6], [-1e-6, 9e-6]]), np.zeros((2, 2)), 20)
+    point, cov = intersect(first, second)
+    A = np.array([[math.cos(a), math.sin(a)] for a in (first.alpha_rad, second.alpha_rad)])
+    np.testing.assert_allclose(A @ point, [first.rho_m, second.rho_m], rtol=1e-14)
+    A_inv = np.linalg.inv(A)
+    along = [point @ [-math.sin(a), math.cos(a)] for a in (first.alpha_rad, second.alpha_rad)]
+    J = A_inv[:, [0, 0, 1, 1]] * np.array([-along[0], 1.0, -along[1], 1.0])
+    C = np.zeros((4, 4))
+    C[:2, :2], C[2:, 2:] = first.cov, second.cov
+    np.testing.assert_allclose(cov, J @ C @ J.T, rtol=1e-12)
