@@ -97,10 +97,14 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     _add_output(p)
 
 
+CONFIG_HELP = ("robot, sensor and world configuration (default: the values of "
+               "data/robots/rob_at_work_3.toml, built in; see `hrc config show`); "
+               "data/robots/rob_at_work_3_batch.toml is the batch fidelity profile (README)")
+
+
 def _add_output(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
-                   help="robot, sensor and world configuration (default: the values of "
-                        "data/robots/rob_at_work_3.toml, built in; see `hrc config show`)")
+                   help=CONFIG_HELP)
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
     p.add_argument("--plot", type=Path, default=None, metavar="FILE.png", help="save a figure")
 
@@ -311,7 +315,7 @@ def _add_folder_output(p: argparse.ArgumentParser, default_out: str,
                    help=f"output folder (default {default_out})")
     if robot_config:
         p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
-                       help="robot, sensor and world configuration")
+                       help=CONFIG_HELP)
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
 
 

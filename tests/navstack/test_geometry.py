@@ -143,3 +143,9 @@ def test_clip_polygon_halfplane_halves_the_square():
     # everything or nothing
     assert polygon_area(clip_polygon_halfplane(UNIT_SQUARE, [1.0, 0.0], -1.0)) == pytest.approx(1)
     assert clip_polygon_halfplane(UNIT_SQUARE, [1.0, 0.0], 2.0).shape == (0, 2)
+
+
+def test_advanced_moves_with_the_twist_and_wraps_the_heading():
+    pose = Pose2D(1.0, -2.0, 3.13).advanced(Twist2D(0.5, -0.25, 1.0), 0.04)
+    assert (pose.x, pose.y) == pytest.approx((1.02, -2.01), abs=1e-12)
+    assert pose.theta == pytest.approx(3.17 - 2.0 * math.pi, abs=1e-12)
