@@ -20,6 +20,7 @@ import pymunk
 from hrc.world.actuators import ActuatorConfig, WheelActuators
 from hrc.world.tyres import TyreConfig, tyre_force_list
 from navstack.config import StrictConfig, param
+from navstack.errors import ConfigError
 from navstack.geometry import FloatArray, Pose2D, Twist2D
 from navstack.kinematics import WheelStates
 from navstack.robot import SwerveGeometry
@@ -34,6 +35,13 @@ class WorldConfig(StrictConfig):
     gravity_m_s2: float = param(9.81, gt=0.0, unit="m/s^2")
     tyres: TyreConfig = TyreConfig()
     actuators: ActuatorConfig = ActuatorConfig()
+
+    MAX_SUBSTEP_S = 0.005     # the stiff tyre law (slip damping 4 C / m ~ 83 1/s) needs this
+
+    def validate(self) -> None:
+        if self.dt_s / self.substeps > self.MAX_SUBSTEP_S * (1.0 + 1e-9):
+            raise ConfigError(f"substeps: expected dt_s / substeps <= {self.MAX_SUBSTEP_S} s "
+                              f"(the tyre law is stiff), got {self.dt_s / self.substeps:g} s")
 
 
 def box_inertia_kg_m2(mass_kg: float, length_m: float, width_m: float) -> float:

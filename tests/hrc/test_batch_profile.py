@@ -12,6 +12,7 @@ from hrc.experiments.crossing import CrossingSpec, run_crossing
 from hrc.experiments.hold import HoldSpec, run_hold
 from hrc.world.physics import MovingFloorWorld, WorldConfig
 from navstack.config import load_toml
+from navstack.errors import ConfigError
 from navstack.geometry import Pose2D
 from navstack.robot import ROB_AT_WORK_3
 from navstack.surface import Belt, SpeedSchedule, Surface
@@ -58,3 +59,8 @@ def test_batch_crossing_stays_within_a_centimetre(batch, heading):
 def test_batch_hold_keeps_station_within_a_few_millimetres(batch):
     metrics = run_hold(HoldSpec(), batch)["metrics"]
     assert metrics["mean_deviation_m"] < 0.005               # paper: < 0.02 m
+
+
+def test_substeps_longer_than_5_ms_are_refused():
+    with pytest.raises(ConfigError, match=r"substeps: expected dt_s / substeps <= 0.005 s"):
+        WorldConfig(dt_s=0.02, substeps=2)

@@ -74,7 +74,7 @@ def test_malformed_config_names_file_and_key(tmp_path):
     assert str(bad) in result.stderr and "controller.compensation.lookahed_s" in result.stderr
     bad.write_text("[world]\ndt_s = 0.05\n")
     result = _hrc("experiment", "hold", "--config", str(bad))
-    assert result.returncode == 2 and "world.dt_s" in result.stderr and "<= 0.005" in result.stderr
+    assert result.returncode == 2 and "world.dt_s" in result.stderr and "<= 0.02" in result.stderr
 
 
 def test_shipped_robot_config_equals_the_built_in_defaults():
