@@ -104,11 +104,11 @@ class EkfLocalizer:
         self._last_t_s = t_s
         self._twist_r = self._odometry_twist(wheels, surface, t_s)
         self.ekf.predict(dt, self._twist_r, *belt_speed)
-        true_p_b = self.static_map.belt.speed.distance_at(t_s)
+        true_pose, true_p_b = world.pose_w, self.static_map.belt.speed.distance_at(t_s)
         if t_s + 1e-9 >= self._next_scan_s:
             self._next_scan_s += self._scan_period_s
-            self._fuse_scans(t_s, world.pose_w, true_p_b)
-        self._record(t_s, world.pose_w, true_p_b)
+            self._fuse_scans(t_s, true_pose, true_p_b)
+        self._record(t_s, true_pose, true_p_b)
         return self.ekf.pose_w
 
     def velocity_w(self, world: MovingFloorWorld) -> Twist2D:
@@ -145,11 +145,11 @@ class EkfLocalizer:
         self._log["scan_features_used"].append(used)
 
     def _record(self, t_s: float, true_pose_w: Pose2D, true_p_b_m: float) -> None:
-        log = self._log
+        log, ekf = self._log, self.ekf
         log["ekf_t_s"].append(t_s)
-        log["ekf_state"].append(self.ekf.x.copy())
-        log["ekf_sigma"].append(np.sqrt(np.diag(self.ekf.P)))
-        log["ekf_nees"].append(self.ekf.nees(true_pose_w, true_p_b_m))
+        log["ekf_state"].append(ekf.x)              # a new array each time
+        log["ekf_sigma"].append(ekf.sigma)
+        log["ekf_nees"].append(ekf.nees(true_pose_w, true_p_b_m))
         log["true_p_b_m"].append(true_p_b_m)
 
     def arrays(self) -> dict[str, np.ndarray]:

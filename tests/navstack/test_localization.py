@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from navstack import localization
 from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle
 from navstack.localization import BeltEkf, EkfConfig, canonical_line, lines_of_segments
 from navstack.map import CarLine, FeatureSet, Segment, StaticMap
@@ -126,3 +127,39 @@ def test_known_features_associate_with_their_own_map_feature():
     room_corner = ekf.update_corner(*_corner_measurement(np.array(ROOM.corners[1]), truth, rng,
                                                          0.005))
     assert room_corner is not None and not room_corner.moving
+
+
+def _brute_force_line_match(ekf, alpha_rad, rho_m, cov, endpoints_r):
+    """(d^2, moving) of the best mapped line over every row of the table, without the index:
+    the overlap test, the innovation and the gate on each."""
+    alpha, rho = canonical_line(alpha_rad, rho_m)
+    state = ekf.x.tolist()
+    endpoints_w = localization._endpoints_w(endpoints_r, state)
+    R, P = np.asarray(cov).tolist(), ekf.P.tolist()
+    best = None
+    for row in ekf._mapped_lines().rows:
+        if not row.overlaps(endpoints_w, state[3], ekf.config.overlap_margin_m):
+            continue
+        nu, h = localization._line_innovation(row, alpha, rho, state, ekf._belt_direction)
+        d2 = localization._line_d2(nu, h, P, R, ekf.config.gate_chi2)
+        if d2 is not None and (best is None or d2 < best[0]):
+            best = (d2, row.moving)
+    return best
+
+
+def test_line_candidates_are_those_a_search_of_every_mapped_line_finds():
+    rng = np.random.default_rng(6)
+    static_map = StaticMap(ROOM, BELT, CARS)
+    for _ in range(40):
+        truth = Pose2D(rng.uniform(-4, 4), rng.uniform(-4, 0), rng.uniform(-math.pi, math.pi))
+        ekf = BeltEkf(static_map, truth, rng.uniform(-0.5, 0.5), EkfConfig())
+        segments = [*ROOM.segments, *CARS.car_features_w(0, ekf.p_b_m).segments]
+        for segment in segments:
+            sigma = np.array([0.005, 0.01]) * rng.uniform(0.5, 20.0)
+            measured = _line_measurement(segment, truth, rng, sigma)
+            expected = _brute_force_line_match(ekf, *measured)
+            found = ekf.update_line(*measured)
+            assert (found is None) == (expected is None)
+            if found is not None:
+                assert (found.d2, found.moving) == expected
+
