@@ -34,7 +34,7 @@ from hrc.experiments.closed_loop import ClosedLoop, RunSpec, SimulationConfig
 from hrc.experiments.localizer import EkfLocalizer
 from hrc.experiments.sensing import line_updates_per_transition
 from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz, fingerprint
-from hrc.layout import Layout, default_layout_path, load_layout
+from hrc.layout import Layout, default_layout_path, load_layout, rectangle_corners
 from hrc.world.worker import ScriptedWorker, WorkerConfig
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
@@ -46,6 +46,7 @@ from navstack.planning.navigator import Navigator, NavigatorConfig, Obstacles
 from navstack.surface import SpeedChange, SpeedSchedule
 
 RESTART_GAP_S = 4.0    # s, a stop's ramps (0.5 s down, 3 s up) and a margin
+OUTLINE_SLACK_M = 1e-6  # m, margin of the plain-float car prune, far above its round-off
 PAPER = {"task_time_s": (54.88, 3.34), "navigation_time_s": (19.83, 2.87)}
 
 
@@ -209,6 +210,7 @@ class FactoryRun:
         assert isinstance(self.loop.localizer, EkfLocalizer)
         self.ekf_localizer: EkfLocalizer = self.loop.localizer
         geometry = self.loop.config.geometry
+        self._footprint_r = geometry.footprint_r     # the robot's corners in R, built once
         self.navigator = Navigator(static_costmap(self.layout, factory), geometry.footprint_r,
                                    factory.navigator, self.layout.start_w.theta)
         self.executive = Executive(self.layout.cars, self.layout.start_w, self.layout.goal_a_i,
@@ -233,7 +235,7 @@ class FactoryRun:
         true_p_b = self.layout.belt.speed.distance_at(t_s)
         footprint = world.footprint_w()
         if self.worker is not None:
-            floor = self.loop.surface.velocity_at(self.worker.position_w[None], t_s)[0]
+            floor = self.loop.surface.velocities_at([self.worker.position_w.tolist()], t_s)[0]
             self.worker.step(t_s - self._last_t_s, true_p_b, footprint, floor)
         self._last_t_s = t_s
         if t_s + 1e-9 >= self._next_check_s:
@@ -247,24 +249,38 @@ class FactoryRun:
         ekf = self.ekf_localizer.ekf
         surface = self.loop.controller.surface
         speed, _ = self.loop.floor.belt_speed(t_s)
-        footprint = estimate.transform(self.loop.config.geometry.footprint_r)
+        footprint = estimate.transform(self._footprint_r).tolist()
         points = self.ekf_localizer.take_scan_points_w()
         obstacles = None if points is None else Obstacles(self._car_outlines(ekf.p_b_m),
                                                           points)
-        floor_v = surface.velocity_at(estimate.position[None], t_s)[0]
+        floor_vx, floor_vy = surface.velocities_at([(estimate.x, estimate.y)], t_s)[0]
         return Observation(
             t_s=t_s, pose_w=estimate,
             position_sigma_m=float(np.sqrt(max(ekf.P[0, 0], ekf.P[1, 1]))),
             p_b_m=ekf.p_b_m, belt_speed_m_s=speed,
             belt_speed_fresh=self.loop.floor.belt_speed_fresh(t_s),
-            floor_velocity_w=(float(floor_v[0]), float(floor_v[1])),
-            touches_belt=bool(surface.on_belt(footprint).any()),
+            floor_velocity_w=(floor_vx, floor_vy),
+            touches_belt=any(belt.contains_point(x, y) for belt in surface.belts
+                             for x, y in footprint),
             obstacles=obstacles)
 
     def _car_outlines(self, p_b_m: float) -> np.ndarray:
-        near = [i for i in self.layout.cars_on_belt(p_b_m)
-                if abs(self.layout.cars.car_pose_w(i, p_b_m).x) <= self.factory.map_margin_m + 3]
-        return np.array([self.layout.car_corners_w(i, p_b_m) for i in near]).reshape(-1, 4, 2)
+        """Corners (M, 4, 2) of the cars on the belt whose centre is within ``map_margin_m``
+        + 3 m of x_W = 0. A car whose centre x_W, in plain floats (Eq. 2), is beyond that by
+        more than ``OUTLINE_SLACK_M`` is left out before its pose is computed; the others'
+        poses are computed once, for the test and for their corners."""
+        cars, frame = self.layout.cars, self.layout.belt.frame_w
+        reach_m = self.factory.map_margin_m + 3
+        c, s = math.cos(frame.theta), math.sin(frame.theta)
+        corners = []
+        for i in self.layout.cars_on_belt(p_b_m):
+            x_b = p_b_m + cars.first_car_x_b_m - i * cars.spacing_m
+            if abs(frame.x + c * x_b - s * cars.lateral_y_b_m) > reach_m + OUTLINE_SLACK_M:
+                continue            # plainly too far along the line
+            pose = cars.car_pose_w(i, p_b_m)
+            if abs(pose.x) <= reach_m:
+                corners.append(rectangle_corners(pose, cars.car_length_m, cars.car_width_m))
+        return np.array(corners).reshape(-1, 4, 2)
 
     def _check_safety(self, t_s: float, pose_w: Pose2D, footprint_w: np.ndarray,
                       true_p_b_m: float) -> None:

@@ -26,6 +26,7 @@ bubbles with: how far the robot's centre can move from x before its footprint to
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -99,11 +100,19 @@ class Costmap:
         ij, inside = self.cells_of(points_m)
         if not inside.any():
             return
-        seeds = np.zeros(self.shape, dtype=bool)
-        seeds[ij[inside, 0], ij[inside, 1]] = True
         r = int(radius_m / self.config.resolution_m)
-        di, dj = np.mgrid[-r:r + 1, -r:r + 1]
-        self.occupied |= ndimage.binary_dilation(seeds, structure=di**2 + dj**2 <= r * r)
+        window = self._window_around(ij[inside], r)
+        seeds = np.zeros(self.occupied[window].shape, dtype=bool)
+        seeds[ij[inside, 0] - window[0].start, ij[inside, 1] - window[1].start] = True
+        self.occupied[window] |= ndimage.binary_dilation(seeds, structure=_disc(r))
+
+    def _window_around(self, cells: np.ndarray, reach: int) -> tuple[slice, slice]:
+        """The part of the grid within ``reach`` cells of the cells (N, 2): dilating seeds
+        there, rather than on the whole grid, marks the same cells (a disc of ``reach``
+        cells round a seed never leaves it) at the cost of the seeds' extent only."""
+        lower = np.maximum(cells.min(axis=0) - reach, 0)
+        upper = np.minimum(cells.max(axis=0) + reach + 1, self.shape)
+        return slice(int(lower[0]), int(upper[0])), slice(int(lower[1]), int(upper[1]))
 
     def mark_segments(self, segments_m: ArrayLike) -> None:
         """Mark the cells along line segments (N, 2, 2) as obstacles (sampled at half a cell)."""
@@ -122,17 +131,36 @@ class Costmap:
         """Mark the cells whose centres lie inside convex polygons (M, K, 2), counter-clockwise,
         and their outlines (so thin polygons are never missed)."""
         polygons = np.asarray(polygons_m, float).reshape(-1, *np.shape(polygons_m)[-2:])
+        polygons = polygons[self._reaches_map(polygons)]
         self.mark_segments(np.stack([polygons, np.roll(polygons, -1, axis=1)], axis=2))
         for poly in polygons:
-            lower = np.array(self.cell_of(poly.min(axis=0))).clip(0, np.array(self.shape) - 1)
-            upper = np.array(self.cell_of(poly.max(axis=0))).clip(0, np.array(self.shape) - 1)
-            rows, cols = np.mgrid[lower[0]:upper[0] + 1, lower[1]:upper[1] + 1]
-            centres = self.origin_m + (np.stack([cols, rows], axis=-1) + 0.5) * \
-                self.config.resolution_m
-            edges = np.roll(poly, -1, axis=0) - poly
-            rel = centres[..., None, :] - poly
-            inside = (edges[:, 0] * rel[..., 1] - edges[:, 1] * rel[..., 0] >= 0.0).all(axis=-1)
-            self.occupied[rows[inside], cols[inside]] = True
+            self._fill_convex(poly)
+
+    def _fill_convex(self, poly: FloatArray) -> None:
+        """Mark the cells of the polygon's bounding box whose centres are on the inner side
+        of every edge. The centres' x depends on the column only and y on the row only, so
+        each edge's cross product is formed from a column of y and a row of x (the same
+        floats as from the (rows, columns, 2) grid of centres)."""
+        last = np.array(self.shape) - 1
+        lower = np.array(self.cell_of(poly.min(axis=0))).clip(0, last)
+        upper = np.array(self.cell_of(poly.max(axis=0))).clip(0, last)
+        cell_m = self.config.resolution_m
+        x = self.origin_m[0] + (np.arange(lower[1], upper[1] + 1) + 0.5) * cell_m
+        y = self.origin_m[1] + (np.arange(lower[0], upper[0] + 1) + 0.5) * cell_m
+        inside = np.ones((len(y), len(x)), dtype=bool)
+        for (px, py), (ex, ey) in zip(poly, np.roll(poly, -1, axis=0) - poly, strict=True):
+            inside &= ex * (y[:, None] - py) - ey * (x[None, :] - px) >= 0.0
+        self.occupied[lower[0]:upper[0] + 1, lower[1]:upper[1] + 1] |= inside
+
+    def _reaches_map(self, polygons: FloatArray) -> np.ndarray:
+        """Which polygons (M, K, 2) have a bounding box within a cell of the map. The others
+        mark nothing (no cell centre lies inside them, their outlines fall off the grid), so
+        they need not be rasterised: the cars far along the line from a rolling window."""
+        cell_m = self.config.resolution_m
+        lower = self.origin_m - cell_m
+        upper = self.origin_m + (np.array(self.shape[::-1]) + 1) * cell_m
+        return ((polygons.max(axis=1) >= lower).all(axis=1)
+                & (polygons.min(axis=1) <= upper).all(axis=1))
 
     def inflate(self, footprint_r: ArrayLike | None = None, heading_rad: float = 0.0) -> None:
         """Recompute the cost layer from the occupied cells (the inflation laws above): by
@@ -169,6 +197,19 @@ def footprint_dilation(occupied: np.ndarray, footprint_r: ArrayLike, heading_rad
                        cell_m: float) -> np.ndarray:
     """Cells where a robot centred there, at ``heading_rad``, would overlap an occupied cell:
     the occupied set dilated by the footprint (a Minkowski sum on the grid)."""
+    corners = tuple(map(tuple, np.asarray(footprint_r, float).tolist()))
+    inside = footprint_cells(corners, float(heading_rad), float(cell_m))
+    if inside.all():      # an axis-aligned rectangle: a separable maximum filter is exact
+        return ndimage.maximum_filter(occupied, size=inside.shape, mode="constant", cval=False)
+    return ndimage.binary_dilation(occupied, structure=inside)
+
+
+@functools.lru_cache(maxsize=64)
+def footprint_cells(footprint_r: tuple[tuple[float, float], ...], heading_rad: float,
+                    cell_m: float) -> np.ndarray:
+    """The structuring element of :func:`footprint_dilation`: the cell offsets (rows, columns)
+    a footprint (corners in R) at ``heading_rad`` covers. Cached (read-only): the navigator
+    inflates every local window with the same footprint at the heading of its leg."""
     corners = np.asarray(footprint_r, float) @ np.array(
         [[math.cos(heading_rad), math.sin(heading_rad)],
          [-math.sin(heading_rad), math.cos(heading_rad)]])
@@ -180,6 +221,14 @@ def footprint_dilation(occupied: np.ndarray, footprint_r: ArrayLike, heading_rad
     # a cell offset is covered when its centre is within half a cell of the footprint
     cross = edges[:, 0] * rel[..., 1] - edges[:, 1] * rel[..., 0]
     inside = (cross / np.linalg.norm(edges, axis=1) >= -0.5 * cell_m).all(axis=-1)
-    if inside.all():      # an axis-aligned rectangle: a separable maximum filter is exact
-        return ndimage.maximum_filter(occupied, size=inside.shape, mode="constant", cval=False)
-    return ndimage.binary_dilation(occupied, structure=inside)
+    inside.flags.writeable = False
+    return inside
+
+
+@functools.lru_cache(maxsize=16)
+def _disc(radius_cells: int) -> np.ndarray:
+    """The cells (read-only) whose centres are within ``radius_cells`` of the middle one."""
+    di, dj = np.mgrid[-radius_cells:radius_cells + 1, -radius_cells:radius_cells + 1]
+    disc = di**2 + dj**2 <= radius_cells * radius_cells
+    disc.flags.writeable = False
+    return disc

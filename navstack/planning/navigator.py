@@ -39,6 +39,7 @@ from navstack.planning.global_planner import GlobalPlannerConfig, make_global_pl
 from navstack.planning.moving_goal import interception_time_s
 
 FloorDisplacement = Callable[[FloatArray], FloatArray]   # points (N, 2) -> (N, 2) m in W
+_SLACK_M = 1e-6     # m, margin of the bounding-box prune, far above its round-off
 
 
 @dataclass(frozen=True)
@@ -108,9 +109,12 @@ class Navigator:
         unexplained = inside.copy()
         unexplained[inside] = ~self._static_known[ij[inside, 0], ij[inside, 1]]
         if len(cars_w) and unexplained.any():
-            near = polygons_distance_m(cars_w, points[unexplained]) <= \
-                self.config.explained_within_m
-            unexplained[np.flatnonzero(unexplained)[near]] = False
+            reach_m = self.config.explained_within_m
+            cars = np.asarray(cars_w, float)
+            cars = cars[boxes_near(cars, points[unexplained], reach_m + _SLACK_M)]
+            if len(cars):
+                near = polygons_distance_m(cars, points[unexplained]) <= reach_m
+                unexplained[np.flatnonzero(unexplained)[near]] = False
         return points[unexplained]
 
     def build_global(self, obstacles: Obstacles, robot_xy: ArrayLike) -> Costmap:
@@ -126,13 +130,14 @@ class Navigator:
         cell_m = self.config.costmap.resolution_m
         half = round(0.5 * self.config.window_m / cell_m)
         ci, cj = self.static.cell_of(robot)
-        rows, cols = np.arange(ci - half, ci + half), np.arange(cj - half, cj + half)
-        inside_r = (rows >= 0) & (rows < self.static.shape[0])
-        inside_c = (cols >= 0) & (cols < self.static.shape[1])
-        occupied = np.ones((len(rows), len(cols)), dtype=bool)
-        occupied[np.ix_(inside_r, inside_c)] = self.static.occupied[
-            np.ix_(rows[inside_r], cols[inside_c])]
-        origin = self.static.origin_m + np.array([cols[0], rows[0]]) * cell_m
+        row0, col0 = ci - half, cj - half                  # the window's first cell
+        occupied = np.ones((2 * half, 2 * half), dtype=bool)
+        rows = slice(max(row0, 0), min(ci + half, self.static.shape[0]))
+        cols = slice(max(col0, 0), min(cj + half, self.static.shape[1]))
+        if rows.start < rows.stop and cols.start < cols.stop:
+            occupied[rows.start - row0:rows.stop - row0, cols.start - col0:cols.stop - col0] = \
+                self.static.occupied[rows, cols]
+        origin = self.static.origin_m + np.array([col0, row0]) * cell_m
         costmap = Costmap((float(origin[0]), float(origin[1])), occupied.shape,
                           self.config.costmap)
         costmap.occupied = occupied
@@ -203,6 +208,15 @@ class Navigator:
             return np.zeros(2), command
         velocity = np.asarray(command.velocity_w, float) + np.asarray(goal_velocity_w, float)
         return velocity, command
+
+
+def boxes_near(polygons_w: FloatArray, points_w: FloatArray, reach_m: float) -> np.ndarray:
+    """Which polygons (M, K, 2) have a bounding box within ``reach_m`` (per axis) of the
+    points' (N, 2) bounding box. A point is no nearer to a polygon's edges than to its box,
+    so the others are farther than ``reach_m`` from every point: leaving them out of
+    :func:`polygons_distance_m` changes none of the distances up to ``reach_m``."""
+    lower, upper = points_w.min(axis=0) - reach_m, points_w.max(axis=0) + reach_m
+    return ((polygons_w.max(axis=1) >= lower) & (polygons_w.min(axis=1) <= upper)).all(axis=1)
 
 
 def polygons_distance_m(polygons_w: FloatArray, points_w: FloatArray) -> FloatArray:
