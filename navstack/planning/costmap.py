@@ -131,6 +131,8 @@ class Costmap:
         """Mark the cells whose centres lie inside convex polygons (M, K, 2), counter-clockwise,
         and their outlines (so thin polygons are never missed)."""
         polygons = np.asarray(polygons_m, float).reshape(-1, *np.shape(polygons_m)[-2:])
+        if not np.isfinite(polygons).all():
+            raise ValueError("polygons_m: expected finite corners, got NaN or inf")
         polygons = polygons[self._reaches_map(polygons)]
         self.mark_segments(np.stack([polygons, np.roll(polygons, -1, axis=1)], axis=2))
         for poly in polygons:

@@ -154,3 +154,9 @@ def test_cars_pruned_by_their_boxes_explain_the_same_returns(seed):
     kept = boxes_near(cars, points[:5], 0.15)
     gaps = polygons_distance_m(cars, points[:5]).min()
     assert kept.any() or gaps > 0.15
+
+
+def test_a_polygon_with_nan_is_refused_not_skipped():
+    square = np.array([[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [math.nan, 1.0]]])
+    with pytest.raises(ValueError, match="polygons_m: expected finite corners"):
+        _costmap().mark_polygons(square)
