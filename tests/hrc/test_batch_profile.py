@@ -9,6 +9,7 @@ import pytest
 
 from hrc.experiments.closed_loop import SimulationConfig
 from hrc.experiments.crossing import CrossingSpec, run_crossing
+from hrc.experiments.factory import FactorySpec, run_factory
 from hrc.experiments.hold import HoldSpec, run_hold
 from hrc.world.physics import MovingFloorWorld, WorldConfig
 from navstack.config import load_toml
@@ -64,3 +65,16 @@ def test_batch_hold_keeps_station_within_a_few_millimetres(batch):
 def test_substeps_longer_than_5_ms_are_refused():
     with pytest.raises(ConfigError, match=r"substeps: expected dt_s / substeps <= 0.005 s"):
         WorldConfig(dt_s=0.02, substeps=2)
+
+
+def test_batch_factory_iteration_through_belt_stops_meets_the_full_figures(batch):
+    """The issue's scenario at batch fidelity: Goal-B, a belt stop during the approach and
+    one during the task, the worker walking."""
+    spec = FactorySpec(iterations=1, goal_b_every=1, scripted_stops=((3.0, 4.0), (20.0, 8.0)))
+    metrics = run_factory(spec, batch)["metrics"]
+    assert metrics["completed"] == 1 and metrics["goal_b_iterations"] == 1
+    assert metrics["collisions"] == 0
+    assert metrics["belt_stops_during_approach"] >= 1 and metrics["belt_stops_during_task"] >= 1
+    assert metrics["transitions"] >= 2 and metrics["transitions_without_line_update"] == 0
+    assert metrics["station_keeping_mean_deviation_m"] < 0.005        # full: 0.6 mm
+    assert 50.0 < metrics["navigation_time_s"]["mean"] < 65.0          # full: 56.95 s
