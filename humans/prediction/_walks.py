@@ -34,6 +34,7 @@ goal g (t < 0: still at q).
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import pairwise
@@ -96,7 +97,7 @@ def fitted(value: T | None, name: str) -> T:
     return value
 
 
-class PhasePredictor:
+class PhasePredictor(ABC):
     """What ``goal`` and ``sequence`` share: the goals they fitted, locating her phase
     (dwelling at a goal, or walking since one) and predicting for it. A subclass sets
     ``name``, ``config`` (with ``config.phase``), ``_goals`` and ``_speed`` in ``fit`` and
@@ -119,10 +120,10 @@ class PhasePredictor:
         t_k = prediction_times(horizon_s, step_s)
         return self.predict_in_phase(history, self.phase(history), t_k)
 
+    @abstractmethod
     def predict_in_phase(self, history: Trajectory, phase: Phase, t_k: FloatArray
                          ) -> Prediction:
         """:meth:`predict` at times t_k with her phase already located."""
-        raise NotImplementedError
 
 
 def task_goals(episodes: Sequence[Episode], tolerance_m: float) -> FloatArray:
