@@ -381,15 +381,6 @@ def mixture(weights: FloatArray, means_m: ComplexArray, covs: Covariance
     return as_xy(mean), Covariance(xx, xy, yy).matrices()
 
 
-def logsumexp(x: FloatArray, axis: int = -1, keepdims: bool = False) -> FloatArray:
-    """log sum exp x along ``axis`` (-inf when every term is -inf)."""
-    top = np.max(x, axis=axis, keepdims=True)
-    top = np.where(np.isfinite(top), top, 0.0)
-    with np.errstate(divide="ignore"):
-        out = np.log(np.sum(np.exp(x - top), axis=axis, keepdims=True)) + top
-    return out if keepdims else np.squeeze(out, axis=axis)
-
-
 def standing_variance(episodes: Sequence[Episode], floor_m: float) -> float:
     """Per-axis variance (m^2) of her position while dwelling, about each dwell's mean."""
     deviations = []

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.special import logsumexp
 
 from humans.episodes import Episode
 from humans.prediction import _walks
@@ -141,9 +142,9 @@ class GoalPredictor(_walks.PhasePredictor):
         for g in range(len(self.goals_m)):
             cols = ends == g
             if g != start and cols.any():
-                out[..., g] = (_walks.logsumexp(log_lik[..., cols], axis=-1) - np.log(cols.sum())
+                out[..., g] = (logsumexp(log_lik[..., cols], axis=-1) - np.log(cols.sum())
                                + self._log_prior[start, g])
-        return out - _walks.logsumexp(out, axis=-1, keepdims=True)
+        return out - logsumexp(out, axis=-1, keepdims=True)
 
     def _components(self, log_post: FloatArray, log_lik: FloatArray, members: IntArray
                     ) -> tuple[IntArray, FloatArray]:
