@@ -1,4 +1,5 @@
-"""Shared parts of the structure-aware predictors (``goal``, ``sequence``, ``mps``).
+"""Shared parts of the predictors: windows over a history (all four), and for the
+structure-aware ones (``goal``, ``sequence``, ``mps``) the task's goals, phases and walks.
 
 **Goals.** The predictors assume one workstation: every training episode has the same goals
 (within ``goal_radius_m``); fitting takes their mean positions.
@@ -90,6 +91,17 @@ class Phase:
         return self.now_s - self.since_s
 
 
+def window_start(t_s: FloatArray, window_s: float) -> int:
+    """Index of the first sample within ``window_s`` of the last one, keeping at least two."""
+    return min(int(np.searchsorted(t_s, t_s[-1] - window_s - 1e-9)), len(t_s) - 2)
+
+
+def window_sums(x: FloatArray, start: IntArray, stop: IntArray) -> FloatArray:
+    """Sums of x (N, ...) over the rows start:stop of each window, by prefix sums."""
+    prefix = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
+    return prefix[stop] - prefix[start]
+
+
 def fitted(value: T | None, name: str) -> T:
     """What ``fit`` learned, or a HumansError saying the predictor is not fitted yet."""
     if value is None:
@@ -164,7 +176,7 @@ def _locate(t: FloatArray, xy: FloatArray, goals_m: FloatArray, config: PhaseCon
     step_speed = np.hypot(*np.diff(xy, axis=0).T) / np.diff(t)
     standing = ((step_speed < config.stand_speed_m_s) & near[:-1] & near[1:]
                 & (nearest[:-1] == nearest[1:]))
-    first = min(int(np.searchsorted(t, t[-1] - config.speed_window_s - 1e-9)), len(t) - 2)
+    first = window_start(t, config.speed_window_s)
     speed = float(np.hypot(*(xy[-1] - xy[first])) / (t[-1] - t[first]))
     if near[-1] and speed < config.stand_speed_m_s:
         goal = int(nearest[-1])

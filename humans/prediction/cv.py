@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from scipy.optimize import nnls
 
 from humans.episodes import Episode
+from humans.prediction._walks import window_start, window_sums
 from humans.prediction.base import MAX_HORIZON_S, Prediction, prediction_times, register
 from humans.trajectory import FloatArray, Trajectory
 from navstack.config import StrictConfig, param
@@ -52,7 +53,7 @@ class CvConfig(StrictConfig):
 
 def ls_velocity(t_s: FloatArray, xy_m: FloatArray, window_s: float) -> FloatArray:
     """Least-squares velocity (2,) over the samples in the last ``window_s`` (at least two)."""
-    first = min(int(np.searchsorted(t_s, t_s[-1] - window_s - 1e-9)), len(t_s) - 2)
+    first = window_start(t_s, window_s)
     t = t_s[first:] - t_s[first:].mean()
     p = xy_m[first:] - xy_m[first:].mean(axis=0)
     return t @ p / (t @ t)
@@ -63,8 +64,7 @@ def _windowed_ls_velocities(t_s: FloatArray, xy_m: FloatArray, first: NDArray[np
     """:func:`ls_velocity` (Q, 2) over the samples first..last (inclusive) of each query, by
     prefix sums (t_s starting near 0 keeps them well conditioned)."""
     def window(x: FloatArray) -> FloatArray:
-        prefix = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
-        return prefix[last + 1] - prefix[first]
+        return window_sums(x, first, last + 1)
 
     n = (last - first + 1).astype(float)
     st, stt = window(t_s), window(t_s**2)

@@ -218,11 +218,7 @@ def _smoothed(loss: FloatArray, count: FloatArray, width: int) -> tuple[FloatArr
     k = np.arange(len(count))
     lo, hi = np.clip(k - width, 0, None), np.clip(k + width + 1, None, len(count))
 
-    def window(x: FloatArray) -> FloatArray:
-        cumulative = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
-        return cumulative[hi] - cumulative[lo]
-
-    return window(loss), window(count)
+    return _walks.window_sums(loss, lo, hi), _walks.window_sums(count, lo, hi)
 
 
 def _best(grid: FloatArray, loss: FloatArray, count: FloatArray) -> FloatArray:
