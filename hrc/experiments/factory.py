@@ -33,6 +33,7 @@ import numpy as np
 from hrc.experiments.closed_loop import ClosedLoop, RunSpec, SimulationConfig
 from hrc.experiments.localizer import EkfLocalizer
 from hrc.experiments.sensing import line_updates_per_transition
+from hrc.experiments.statistics import mean_sd
 from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz, fingerprint
 from hrc.layout import Layout, default_layout_path, load_layout, rectangle_corners
 from hrc.world.worker import ScriptedWorker, WorkerConfig
@@ -393,13 +394,6 @@ def _round(value: float | None, digits: int = 3) -> float | None:
     return None if value is None else round(float(value), digits)
 
 
-def _mean_sd(values: list[float]) -> dict:
-    if not values:
-        return {"mean": None, "sd": None}
-    sd = float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
-    return {"mean": float(np.mean(values)), "sd": sd}
-
-
 def transition_metrics(arrays: dict, footprint_r: np.ndarray, layout: Layout) -> dict:
     windows, counts = line_updates_per_transition(arrays, layout.belt, footprint_r)
     return {
@@ -423,8 +417,8 @@ def factory_metrics(run: FactoryRun, arrays: dict, rows: list[dict], wall_s: flo
         "collisions": run.collisions,
         "contacts": sorted({c for c in run.log.contact if c}),
         "min_separation_to_person_m": float(gaps.min()) if np.isfinite(gaps).any() else None,
-        "task_time_s": _mean_sd([r["task_time_s"] for r in completed]),
-        "navigation_time_s": _mean_sd([r["navigation_time_s"] for r in completed]),
+        "task_time_s": mean_sd([r["task_time_s"] for r in completed]),
+        "navigation_time_s": mean_sd([r["navigation_time_s"] for r in completed]),
         "paper": {k: {"mean": m, "sd": s} for k, (m, s) in PAPER.items()},
         "station_keeping_mean_deviation_m": float(np.mean(deviations)) if deviations else None,
         "station_keeping_max_deviation_m": max((r["station_keeping_max_deviation_m"]

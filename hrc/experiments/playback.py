@@ -17,6 +17,7 @@ import numpy as np
 from scipy import stats
 
 from hrc.experiments.prediction import layout_goals
+from hrc.experiments.statistics import mean_sd
 from hrc.io import atomic_write_json
 from hrc.layout import default_layout_path, load_layout
 from hrc.world.playback import PlaybackConfig, PlaybackPerson
@@ -66,8 +67,7 @@ def played_walk_speeds(episode: Episode, progress_s: np.ndarray,
 
 def _summary(speeds: list[float]) -> dict:
     values = np.asarray(speeds, float)
-    return {"n": len(values), "mean": float(values.mean()), "sd": float(values.std(ddof=1))
-            if len(values) > 1 else 0.0, "p10": float(np.percentile(values, 10)),
+    return {"n": len(values), **mean_sd(values), "p10": float(np.percentile(values, 10)),
             "p50": float(np.percentile(values, 50)), "p90": float(np.percentile(values, 90))}
 
 
