@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike
 from navstack.config import StrictConfig, param
 from navstack.errors import GoalOccupied, NoValidPathCouldBeFound, OutsideMap, StartOccupied
 from navstack.geometry import FloatArray
-from navstack.planning.costmap import Costmap
+from navstack.planning.costmap import LETHAL, Costmap
 
 NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
 SQRT2 = math.sqrt(2.0)
@@ -41,12 +41,9 @@ class GridPlan:
     expansions: int
 
     def waypoints_m(self, costmap: Costmap) -> FloatArray:
-        return np.array([costmap.centre_of(c) for c in self.cells])
-
-
-def step_cost(costmap: Costmap, v: tuple[int, int], diagonal: bool, weight: float) -> float:
-    length = costmap.config.resolution_m * (SQRT2 if diagonal else 1.0)
-    return length * (1.0 + weight * float(costmap.cost[v]))
+        """The cells' centres (N, 2) in W (:meth:`Costmap.centre_of` of every cell)."""
+        columns_rows = np.array(self.cells).reshape(-1, 2)[:, ::-1]
+        return costmap.origin_m + (columns_rows + 0.5) * costmap.config.resolution_m
 
 
 def octile(a: tuple[int, int], b: tuple[int, int], cell_m: float) -> float:
@@ -54,21 +51,23 @@ def octile(a: tuple[int, int], b: tuple[int, int], cell_m: float) -> float:
     return cell_m * (max(di, dj) + (SQRT2 - 1.0) * min(di, dj))
 
 
-def successors(costmap: Costmap, u: tuple[int, int], weight: float):
-    """(neighbour, step cost) for every admissible move from u."""
-    for di, dj in NEIGHBOURS:
-        v = (u[0] + di, u[1] + dj)
-        if not costmap.contains(v) or costmap.lethal(v):
-            continue
-        diagonal = di != 0 and dj != 0
-        if diagonal and (costmap.lethal((u[0] + di, u[1])) or costmap.lethal((u[0], u[1] + dj))):
-            continue
-        yield v, step_cost(costmap, v, diagonal, weight)
+def penalties(costmap: Costmap, weight: float) -> tuple[list[float], int]:
+    """The factor 1 + w cost(v) of every cell, row-major on the grid padded by one cell on
+    each side; ``math.inf`` marks lethal cells and the padding (off the map), which are never
+    entered. Returns it with the padded row length."""
+    lethal = np.pad(costmap.cost >= LETHAL, 1, constant_values=True)
+    factor = np.pad(1.0 + weight * costmap.cost, 1, constant_values=math.inf)
+    return np.where(lethal, math.inf, factor).ravel().tolist(), lethal.shape[1]
 
 
 def plan_cells(costmap: Costmap, start: tuple[int, int], goal: tuple[int, int],
                config: AStarConfig) -> GridPlan:
-    """Cheapest 8-connected path of cells from start to goal; typed errors when there is none."""
+    """Cheapest 8-connected path of cells from start to goal; typed errors when there is none.
+
+    The search runs on flat indices k = (i + 1) w + (j + 1) of the padded grid of
+    :func:`penalties` (plain Python floats and ints: it expands every cell it reaches, so
+    per-cell numpy calls would dominate). The indices order as the (row, column) cells do, so
+    the heap breaks ties as it would on cells."""
     for cell, error in ((start, "start"), (goal, "goal")):
         if not costmap.contains(cell):
             raise OutsideMap(f"{error} cell {cell} is outside the {costmap.shape} costmap")
@@ -77,30 +76,48 @@ def plan_cells(costmap: Costmap, start: tuple[int, int], goal: tuple[int, int],
     if costmap.lethal(goal):
         raise GoalOccupied(f"goal cell {goal} is inside an obstacle or its inflation")
     cell_m = costmap.config.resolution_m
-    g = {start: 0.0}
-    parent: dict[tuple[int, int], tuple[int, int]] = {}
-    frontier = [(octile(start, goal, cell_m), 0.0, start)]
-    closed: set[tuple[int, int]] = set()
+    factor, width = penalties(costmap, config.cost_weight)
+    moves = [(di * width + dj, di, dj, di != 0 and dj != 0, di * width,
+              cell_m * (SQRT2 if di != 0 and dj != 0 else 1.0)) for di, dj in NEIGHBOURS]
+    gi, gj = goal[0] + 1, goal[1] + 1
+    target = gi * width + gj
+    diagonal_factor = SQRT2 - 1.0
+    inf = math.inf
+    source = (start[0] + 1) * width + start[1] + 1
+    g = {source: 0.0}
+    parent: dict[int, int] = {}
+    frontier = [(octile(start, goal, cell_m), 0.0, source)]
+    closed: set[int] = set()
     while frontier:
         _, g_u, u = heapq.heappop(frontier)
         if u in closed:
             continue
-        if u == goal:
-            return GridPlan(_walk_back(parent, goal), g_u, len(closed))
+        if u == target:
+            return GridPlan(_walk_back(parent, target, width), g_u, len(closed))
         closed.add(u)
-        for v, cost in successors(costmap, u, config.cost_weight):
-            g_v = g_u + cost
-            if g_v < g.get(v, math.inf):
+        ui, uj = divmod(u, width)
+        for offset, di, dj, diagonal, row_step, length in moves:
+            v = u + offset
+            f_v = factor[v]
+            if f_v == inf:
+                continue
+            if diagonal and (factor[u + row_step] == inf or factor[u + dj] == inf):
+                continue             # a diagonal step may not cut a lethal corner
+            g_v = g_u + length * f_v
+            if g_v < g.get(v, inf):
                 g[v], parent[v] = g_v, u
-                heapq.heappush(frontier, (g_v + octile(v, goal, cell_m), g_v, v))
+                hi, hj = abs(ui + di - gi), abs(uj + dj - gj)
+                h = cell_m * (max(hi, hj) + diagonal_factor * min(hi, hj))
+                heapq.heappush(frontier, (g_v + h, g_v, v))
     raise NoValidPathCouldBeFound(f"no free path from cell {start} to cell {goal}")
 
 
-def _walk_back(parent: dict, goal: tuple[int, int]) -> tuple[tuple[int, int], ...]:
-    cells = [goal]
-    while cells[-1] in parent:
-        cells.append(parent[cells[-1]])
-    return tuple(reversed(cells))
+def _walk_back(parent: dict[int, int], goal: int, width: int) -> tuple[tuple[int, int], ...]:
+    """The cells from the start to the goal (flat padded indices back to (row, column))."""
+    path = [goal]
+    while path[-1] in parent:
+        path.append(parent[path[-1]])
+    return tuple((k // width - 1, k % width - 1) for k in reversed(path))
 
 
 class AStarPlanner:
