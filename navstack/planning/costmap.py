@@ -8,7 +8,7 @@ distance d from the nearest obstacle (the ROS costmap_2d inflation law)::
             = c_max exp(-k (d - r_inscribed))                    r_inscribed < d <= r_inflation
             = 0                                                  d > r_inflation
 
-Distances come from an exact Euclidean distance transform (scipy.ndimage). Obstacles are
+Distances come from an exact Euclidean distance transform (:func:`distance_cells`). Obstacles are
 line segments (walls, fixtures), convex polygons (cars) rasterised at the cell size, or points
 (laser returns). Cell (i, j) = (row, column) covers x in [x0 + j s, x0 + (j+1) s), y in
 [y0 + i s, ...).
@@ -30,6 +30,7 @@ import functools
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy import ndimage
@@ -169,12 +170,12 @@ class Costmap:
         the inscribed radius, or exactly by a footprint (corners (K, 2) in R) at a heading."""
         c = self.config
         if footprint_r is None:
-            distance = ndimage.distance_transform_edt(~self.occupied) * c.resolution_m
+            distance = distance_cells(~self.occupied) * c.resolution_m
             lethal = distance <= c.inscribed_radius_m
             self.clearance = distance - c.inscribed_radius_m
         else:
             lethal = footprint_dilation(self.occupied, footprint_r, heading_rad, c.resolution_m)
-            self.clearance = ndimage.distance_transform_edt(~lethal) * c.resolution_m
+            self.clearance = distance_cells(~lethal) * c.resolution_m
         if not lethal.any():
             self.clearance = np.full(self.shape, math.inf)
         self._finite_clearance = np.where(np.isfinite(self.clearance), self.clearance, 1e3)
@@ -188,11 +189,33 @@ class Costmap:
         0 outside the map (the map's edge is as far as the robot may go)."""
         points = np.asarray(points_m, float).reshape(-1, 2)
         ji = (points - self.origin_m) / self.config.resolution_m - 0.5
-        return ndimage.map_coordinates(self._finite_clearance, [ji[:, 1], ji[:, 0]], order=1,
-                                       mode="constant", cval=0.0)
+        # (row, column) coordinates as a view and the output given: what scipy would build
+        # itself (a stacked copy, a zeroed array) costs more than interpolating a band's probes
+        return ndimage.map_coordinates(self._finite_clearance, ji[:, ::-1].T, order=1,
+                                       mode="constant", cval=0.0, output=np.empty(len(ji)))
 
     def lethal(self, cell: tuple[int, int]) -> bool:
         return bool(self.cost[cell] >= LETHAL)
+
+
+_EXACT_SQUARES_CELLS = 1400   # grid sides below this keep every d^2 < 4e6: float32 roots invert
+
+
+def distance_cells(free: np.ndarray) -> FloatArray:
+    """``scipy.ndimage.distance_transform_edt(free)``: for every cell, the Euclidean distance
+    (in cells) to the nearest False cell, 0 on those; the same floats, twice as fast.
+
+    OpenCV's exact transform (Felzenszwalb & Huttenlocher, ``DIST_MASK_PRECISE``) finds the
+    nearest False cell; it returns the distance as a float32, the root of the integer
+    d^2 = di^2 + dj^2. With d^2 < 4e6 the float32's square rounds back to d^2 exactly, and
+    sqrt(d^2) in float64 is the float scipy returns (it takes the root of the same integer).
+    Grids with no False cell (scipy then measures to a cell off the grid) or too large for
+    that go to scipy."""
+    if (not free.size or max(free.shape) >= _EXACT_SQUARES_CELLS or free.all()):
+        return ndimage.distance_transform_edt(free)
+    root = cv2.distanceTransform(np.ascontiguousarray(free, dtype=np.uint8), cv2.DIST_L2,
+                                 cv2.DIST_MASK_PRECISE)
+    return np.sqrt(np.rint(root.astype(np.float64) ** 2))
 
 
 def footprint_dilation(occupied: np.ndarray, footprint_r: ArrayLike, heading_rad: float,

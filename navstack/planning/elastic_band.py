@@ -146,7 +146,8 @@ def closest_segment(polyline: FloatArray, point: FloatArray) -> int:
     """Index s of the segment polyline[s] -> polyline[s + 1] nearest to point."""
     a, ab = polyline[:-1], polyline[1:] - polyline[:-1]
     length2 = np.einsum("ij,ij->i", ab, ab)
-    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum(length2, _TINY_M), 0.0, 1.0)
+    along = np.einsum("ij,ij->i", point - a, ab) / np.maximum(length2, _TINY_M)
+    t = np.minimum(np.maximum(along, 0.0), 1.0)          # np.clip's floats, at less cost
     return int(np.argmin(np.sum((a + t[:, None] * ab - point) ** 2, axis=1)))
 
 
@@ -158,7 +159,7 @@ def pin_ends(bubbles: FloatArray, robot: FloatArray, goal: FloatArray) -> FloatA
 
 def point_at_arc(bubbles: FloatArray, arc_m: FloatArray, s_m: float) -> FloatArray:
     """The point at arc length s_m along the band (arc_m: cumulative lengths, arc_m[0] = 0)."""
-    k = int(np.clip(np.searchsorted(arc_m, s_m, side="right") - 1, 0, len(bubbles) - 2))
+    k = min(max(int(np.searchsorted(arc_m, s_m, side="right")) - 1, 0), len(bubbles) - 2)
     seg = arc_m[k + 1] - arc_m[k]
     t = 0.0 if seg <= _TINY_M else min(max((s_m - arc_m[k]) / seg, 0.0), 1.0)
     return bubbles[k] + t * (bubbles[k + 1] - bubbles[k])
@@ -171,6 +172,7 @@ class ElasticBand:
         self.config = config
         self._bubbles = np.empty((0, 2))
         self._clearance = np.empty(0)
+        self._probe_steps = config.gradient_step_m * _PROBE_OFFSETS[:, None, :]
 
     def reset(self, path_w: ArrayLike) -> None:
         """Start from a global plan, (N >= 2, 2) waypoints in W: first the robot, last the goal.
@@ -192,10 +194,14 @@ class ElasticBand:
         bubbles = pin_ends(self._bubbles, robot, goal)
         for _ in range(self.config.iterations):
             rho = self._probe(bubbles, clearance)
-            if not self._overlapping(bubbles[:-1], bubbles[1:], rho[0, :-1], rho[0, 1:]).all():
+            segment = bubbles[1:] - bubbles[:-1]
+            gap = _norms(segment)
+            if not (gap <= self._reach(rho[0, :-1], rho[0, 1:])).all():
                 bubbles, _ = self._insert(bubbles, rho[0], clearance)
                 rho = self._probe(bubbles, clearance)
-            bubbles = self._move(bubbles, rho)
+                segment = bubbles[1:] - bubbles[:-1]
+                gap = _norms(segment)
+            bubbles = self._move(bubbles, rho, segment, gap)
         bubbles, rho_b = self._insert(bubbles, _field(clearance, bubbles), clearance)
         self._bubbles, self._clearance = self._remove(bubbles, rho_b)
         return self._command(robot, goal)
@@ -222,23 +228,24 @@ class ElasticBand:
 
     def _probe(self, bubbles: FloatArray, clearance: ClearanceField) -> FloatArray:
         """(5, N) clearance at the bubbles and at their +x, -x, +y, -y neighbours: one call."""
-        probes = bubbles + self.config.gradient_step_m * _PROBE_OFFSETS[:, None, :]
+        probes = bubbles + self._probe_steps
         return _field(clearance, probes.reshape(-1, 2)).reshape(len(_PROBE_OFFSETS), -1)
 
-    def _move(self, bubbles: FloatArray, rho: FloatArray) -> FloatArray:
-        """One force iteration: every interior bubble moves, the ends stay."""
+    def _move(self, bubbles: FloatArray, rho: FloatArray, segment: FloatArray,
+              gap: FloatArray) -> FloatArray:
+        """One force iteration: every interior bubble moves, the ends stay. ``segment`` and
+        ``gap``: the neighbour differences b_{i+1} - b_i and their lengths."""
         if len(bubbles) < 3:
             return bubbles
         cfg = self.config
         rho = rho[:, 1:-1]
-        grad = np.empty((rho.shape[1], 2))
         with np.errstate(invalid="ignore"):          # inf - inf where no obstacle is in range
-            grad[:, 0], grad[:, 1] = rho[1] - rho[2], rho[3] - rho[4]
-        grad[~np.isfinite(grad)] = 0.0
+            difference = rho[1::2] - rho[2::2]        # rows: rho(+x) - rho(-x), rho(+y) - rho(-y)
+        difference[~np.isfinite(difference)] = 0.0
+        grad = difference.T
         push = (cfg.repulsion_gain / (2.0 * cfg.gradient_step_m)
                 * np.maximum(cfg.influence_distance_m - rho[0], 0.0))
-        segment = bubbles[1:] - bubbles[:-1]
-        along = _unit(segment)
+        along = segment / np.maximum(gap, _TINY_M)[:, None]
         force = cfg.contraction_gain * (along[1:] - along[:-1]) + push[:, None] * grad
         tangent = _unit(segment[1:] + segment[:-1])
         force -= np.einsum("ij,ij->i", force, tangent)[:, None] * tangent
@@ -248,18 +255,21 @@ class ElasticBand:
         moved[1:-1] += scale[:, None] * force
         return moved
 
+    def _reach(self, rho_a: FloatArray, rho_b: FloatArray) -> FloatArray:
+        """o (r_a + r_b): how far apart two bubbles may be and still overlap."""
+        r_max = self.config.max_bubble_m
+        return self.config.overlap * (np.minimum(rho_a, r_max) + np.minimum(rho_b, r_max))
+
     def _overlapping(self, a: FloatArray, b: FloatArray, rho_a: FloatArray,
                      rho_b: FloatArray) -> FloatArray:
-        r_max = self.config.max_bubble_m
-        reach = self.config.overlap * (np.minimum(rho_a, r_max) + np.minimum(rho_b, r_max))
-        return _norms(b - a) <= reach
+        return _norms(b - a) <= self._reach(rho_a, rho_b)
 
     def _insert(self, bubbles: FloatArray, rho: FloatArray,
                 clearance: ClearanceField) -> tuple[FloatArray, FloatArray]:
         """Midpoints into every gap that does not overlap, one clearance call per pass."""
         for _ in range(MAX_INSERTION_PASSES):
             gap = _norms(bubbles[1:] - bubbles[:-1])
-            split = ~self._overlapping(bubbles[:-1], bubbles[1:], rho[:-1], rho[1:])
+            split = ~(gap <= self._reach(rho[:-1], rho[1:]))
             split &= gap > self.config.min_bubble_m
             if not split.any():
                 break
@@ -287,8 +297,9 @@ class ElasticBand:
     def _command(self, robot: FloatArray, goal: FloatArray) -> BandCommand:
         cfg = self.config
         bubbles, rho = self._bubbles, self._clearance
-        arc = np.concatenate([[0.0], np.cumsum(_norms(bubbles[1:] - bubbles[:-1]))])
-        feasible = bool(self._overlapping(bubbles[:-1], bubbles[1:], rho[:-1], rho[1:]).all()
+        gap = _norms(bubbles[1:] - bubbles[:-1])
+        arc = np.concatenate([[0.0], np.cumsum(gap)])
+        feasible = bool((gap <= self._reach(rho[:-1], rho[1:])).all()
                         and rho.min() >= cfg.min_bubble_m)
         arrived = bool(math.dist(goal, robot) <= cfg.goal_tolerance_m)
         aim = point_at_arc(bubbles, arc, min(max(rho[0], 0.0), cfg.max_bubble_m)) - robot
