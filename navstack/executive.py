@@ -43,7 +43,7 @@ import numpy as np
 
 from navstack.config import StrictConfig, param
 from navstack.errors import PlanningError
-from navstack.geometry import FloatArray, Pose2D, Twist2D, wrap_angle
+from navstack.geometry import FloatArray, Pose2D, Twist2D, wrap_scalar
 from navstack.map import CarLine
 from navstack.planning.navigator import FloorDisplacement, Navigator, Obstacles
 from navstack.tracking import TrackerConfig, track
@@ -276,7 +276,7 @@ class Executive:
                 return self._hold(obs)
             self._velocity_w = velocity
         omega = self.config.tracker.heading_gain_1_s * \
-            wrap_angle(self._travel_heading - obs.pose_w.theta)
+            wrap_scalar(self._travel_heading - obs.pose_w.theta)
         return Twist2D(float(self._velocity_w[0]), float(self._velocity_w[1]),
                        float(omega)).rotated(-obs.pose_w.theta)
 
@@ -288,7 +288,7 @@ class Executive:
         return lambda points: belt.contains(points)[:, None] * step
 
     def _heading_ok(self, obs: Observation, goal: Pose2D) -> bool:
-        return abs(wrap_angle(goal.theta - obs.pose_w.theta)) <= \
+        return abs(wrap_scalar(goal.theta - obs.pose_w.theta)) <= \
             math.radians(self.config.heading_tolerance_deg)
 
     def _keep_station(self, obs: Observation, goal: Pose2D, u: FloatArray) -> Twist2D:

@@ -84,17 +84,21 @@ def plan_cells(costmap: Costmap, start: tuple[int, int], goal: tuple[int, int],
     diagonal_factor = SQRT2 - 1.0
     inf = math.inf
     source = (start[0] + 1) * width + start[1] + 1
-    g = {source: 0.0}
-    parent: dict[int, int] = {}
+    g = [inf] * len(factor)
+    g[source] = 0.0
+    parent = [-1] * len(factor)
+    closed = bytearray(len(factor))
+    expansions = 0
     frontier = [(octile(start, goal, cell_m), 0.0, source)]
-    closed: set[int] = set()
+    push, pop = heapq.heappush, heapq.heappop
     while frontier:
-        _, g_u, u = heapq.heappop(frontier)
-        if u in closed:
+        _, g_u, u = pop(frontier)
+        if closed[u]:
             continue
         if u == target:
-            return GridPlan(_walk_back(parent, target, width), g_u, len(closed))
-        closed.add(u)
+            return GridPlan(_walk_back(parent, target, width), g_u, expansions)
+        closed[u] = 1
+        expansions += 1
         ui, uj = divmod(u, width)
         for offset, di, dj, diagonal, row_step, length in moves:
             v = u + offset
@@ -104,18 +108,18 @@ def plan_cells(costmap: Costmap, start: tuple[int, int], goal: tuple[int, int],
             if diagonal and (factor[u + row_step] == inf or factor[u + dj] == inf):
                 continue             # a diagonal step may not cut a lethal corner
             g_v = g_u + length * f_v
-            if g_v < g.get(v, inf):
+            if g_v < g[v]:
                 g[v], parent[v] = g_v, u
                 hi, hj = abs(ui + di - gi), abs(uj + dj - gj)
                 h = cell_m * (max(hi, hj) + diagonal_factor * min(hi, hj))
-                heapq.heappush(frontier, (g_v + h, g_v, v))
+                push(frontier, (g_v + h, g_v, v))
     raise NoValidPathCouldBeFound(f"no free path from cell {start} to cell {goal}")
 
 
-def _walk_back(parent: dict[int, int], goal: int, width: int) -> tuple[tuple[int, int], ...]:
-    """The cells from the start to the goal (flat padded indices back to (row, column))."""
+def _walk_back(parent: list[int], goal: int, width: int) -> tuple[tuple[int, int], ...]:
+    """The cells from the start (parent -1) to the goal, flat padded indices back to cells."""
     path = [goal]
-    while path[-1] in parent:
+    while parent[path[-1]] >= 0:
         path.append(parent[path[-1]])
     return tuple((k // width - 1, k % width - 1) for k in reversed(path))
 

@@ -60,7 +60,8 @@ class Costmap:
         self.origin_m = np.asarray(origin_m, dtype=float)
         self.config = config
         self.occupied = np.zeros(shape, dtype=bool)
-        self.cost = np.zeros(shape)
+        self._cost: np.ndarray | None = np.zeros(shape)
+        self._lethal = np.zeros(shape, dtype=bool)
         self.clearance = np.full(shape, math.inf)
         self._finite_clearance = np.full(shape, 1e3)     # inf is not interpolable
 
@@ -73,6 +74,22 @@ class Costmap:
     @property
     def shape(self) -> tuple[int, int]:
         return self.occupied.shape
+
+    @property
+    def cost(self) -> np.ndarray:
+        """The cost layer; after :meth:`inflate` it is computed when first read (the band's
+        rolling windows are read for their clearance only)."""
+        if self._cost is None:
+            c = self.config
+            decayed = c.max_free_cost * np.exp(-c.cost_scaling_1_m * self.clearance)
+            free_reach = c.inflation_radius_m - c.inscribed_radius_m
+            cost = np.where(self.clearance <= free_reach, decayed, 0.0)
+            self._cost = np.where(self._lethal, LETHAL, cost)
+        return self._cost
+
+    @cost.setter
+    def cost(self, value: np.ndarray) -> None:
+        self._cost = value
 
     def cell_of(self, point_m: ArrayLike) -> tuple[int, int]:
         j, i = np.floor((np.asarray(point_m, float) - self.origin_m) / self.config.resolution_m)
@@ -166,8 +183,9 @@ class Costmap:
                 & (polygons.min(axis=1) <= upper).all(axis=1))
 
     def inflate(self, footprint_r: ArrayLike | None = None, heading_rad: float = 0.0) -> None:
-        """Recompute the cost layer from the occupied cells (the inflation laws above): by
-        the inscribed radius, or exactly by a footprint (corners (K, 2) in R) at a heading."""
+        """Recompute the layers from the occupied cells (the inflation laws above; the cost
+        layer when it is next read): by the inscribed radius, or exactly by a footprint
+        (corners (K, 2) in R) at a heading."""
         c = self.config
         if footprint_r is None:
             distance = distance_cells(~self.occupied) * c.resolution_m
@@ -176,13 +194,12 @@ class Costmap:
         else:
             lethal = footprint_dilation(self.occupied, footprint_r, heading_rad, c.resolution_m)
             self.clearance = distance_cells(~lethal) * c.resolution_m
-        if not lethal.any():
+        if lethal.any():
+            self._finite_clearance = self.clearance        # distances to a cell: finite
+        else:
             self.clearance = np.full(self.shape, math.inf)
-        self._finite_clearance = np.where(np.isfinite(self.clearance), self.clearance, 1e3)
-        decayed = c.max_free_cost * np.exp(-c.cost_scaling_1_m * self.clearance)
-        free_reach = c.inflation_radius_m - c.inscribed_radius_m
-        cost = np.where(self.clearance <= free_reach, decayed, 0.0)
-        self.cost = np.where(lethal, LETHAL, cost)
+            self._finite_clearance = np.full(self.shape, 1e3)
+        self._lethal, self._cost = lethal, None
 
     def clearance_at(self, points_m: ArrayLike) -> FloatArray:
         """The clearance field (m) at points (N, 2) in W, bilinear between cell centres;

@@ -84,7 +84,6 @@ class Navigator:
         self.path_w: FloatArray = np.zeros((0, 2))
         self.obstacles = Obstacles()          # the newest obstacles sensed
         self._window_inner_m = (np.zeros(2), np.zeros(2))   # the local window less 0.5 m
-        self._window_inner_xy = ([0.0, 0.0], [0.0, 0.0])    # the same as plain floats
         reach = 2 * round(config.explained_within_m / config.costmap.resolution_m) + 1
         self._static_known = ndimage.maximum_filter(static.occupied, size=reach,
                                                     mode="constant", cval=False)
@@ -147,7 +146,6 @@ class Navigator:
         lower = costmap.origin_m + 0.5
         upper = costmap.origin_m + np.array(costmap.shape[::-1]) * cell_m - 0.5
         self._window_inner_m = (lower, upper)
-        self._window_inner_xy = (lower.tolist(), upper.tolist())
         return self.local_map
 
     def clearance_m(self, points_w: FloatArray) -> FloatArray:
@@ -158,21 +156,13 @@ class Navigator:
         if local is None:
             return self.global_map.clearance_at(points)
         lower, upper = self._window_inner_m
-        if not len(points) or self._window_holds(points):
-            return local.clearance_at(points)
         inside = ((points >= lower) & (points <= upper)).all(axis=1)
+        if inside.all():
+            return local.clearance_at(points)
         out = self.global_map.clearance_at(points)
         if inside.any():
             out[inside] = local.clearance_at(points[inside])
         return out
-
-    def _window_holds(self, points: FloatArray) -> bool:
-        """Whether all points (N >= 1, 2) lie in the window less its margin: two reductions
-        and four float comparisons, instead of a mask over every point (NaN: False)."""
-        (low_x, low_y), (high_x, high_y) = points.min(axis=0).tolist(), \
-            points.max(axis=0).tolist()
-        (lower_x, lower_y), (upper_x, upper_y) = self._window_inner_xy
-        return lower_x <= low_x and lower_y <= low_y and high_x <= upper_x and high_y <= upper_y
 
     # ------------------------------------------------------------------ planning
 
