@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, from_table, param, read_toml
 from navstack.errors import ConfigError
-from navstack.geometry import FloatArray, Pose2D, wrap_angle
+from navstack.geometry import FloatArray, Pose2D, rotate, rotation, wrap_angle
 from navstack.map import CarLine, FeatureSet, Segment, StaticMap
 from navstack.robot import ROB_AT_WORK_3, SwerveGeometry
 from navstack.surface import Belt, SpeedChange, SpeedSchedule, Surface
@@ -51,6 +51,7 @@ C = TypeVar("C", bound=StrictConfig)
 _COORD = 1000.0        # m, bound on any coordinate in a layout
 _EPS = 1e-9            # m, geometric tolerance: touching is not intersecting
 _PRUNE_M = 1e-6        # m, slack of the reach tests, far above their round-off
+_NEXT_CORNER = [1, 2, 3, 0]    # a rectangle's sides run from each corner to the next
 
 
 def default_layout_path() -> Path:
@@ -182,10 +183,29 @@ class Layout:
 
     def obstacle_segments_w(self, p_b_m: float) -> FloatArray:
         """Segments (N, 2, 2) in W for ray casting: walls, columns, fixtures, then the cars
-        (4 sides each, in the order of :meth:`cars_on_belt`) at belt position ``p_b_m``."""
-        cars = [self.car_corners_w(i, p_b_m) for i in self.cars_on_belt(p_b_m)]
-        car_sides = [np.stack([c, np.roll(c, -1, axis=0)], axis=1) for c in cars]
-        return np.concatenate([self._static_segments_w, *car_sides]).reshape(-1, 2, 2)
+        (4 sides each, in the order of :meth:`cars_on_belt`) at belt position ``p_b_m``.
+
+        The cars' sides are :meth:`car_corners_w` of every car, in one batch of numpy calls
+        (see :meth:`_car_corners_all_w`)."""
+        corners = self._car_corners_all_w(self.cars_on_belt(p_b_m), p_b_m)
+        car_sides = np.stack([corners, corners[:, _NEXT_CORNER]], axis=2)
+        return np.concatenate([self._static_segments_w, car_sides.reshape(-1, 2, 2)])
+
+    def _car_corners_all_w(self, indices: tuple[int, ...], p_b_m: float) -> FloatArray:
+        """:meth:`car_corners_w` of the cars ``indices``, shape (N, 4, 2), the same floats.
+
+        Car i's pose is ``frame_w.compose(Pose2D(x_b_i, y_c, psi_c))`` (Eq. 2): its position
+        is ``[x_b_i, y_c] @ rotation(frame).T + frame.position``, here one matmul over a stack
+        of (1, 2) rows, each the same vector-matrix product as ``rotate`` of one point; all
+        cars share the heading, so the corners about their centre are computed once."""
+        cars, frame = self.cars, self.belt.frame_w
+        along_b = [p_b_m + cars.first_car_x_b_m - i * cars.spacing_m for i in indices]
+        centres_b = np.array([[[x_b, cars.lateral_y_b_m]] for x_b in along_b]).reshape(-1, 1, 2)
+        centres_w = np.matmul(centres_b, rotation(frame.theta).T) + frame.position
+        heading = wrap_angle(frame.theta + cars.yaw_on_belt_rad)
+        hl, hw = 0.5 * cars.car_length_m, 0.5 * cars.car_width_m
+        local = rotate([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]], heading)
+        return local + centres_w
 
     def obstacle_circles_w(self) -> FloatArray:
         """No people in a bare layout (see :mod:`hrc.experiments.factory` for a worker)."""

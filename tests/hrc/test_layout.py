@@ -1,5 +1,6 @@
 """The workstation layout: the default file, its geometry, and strict validation."""
 
+import dataclasses
 import math
 import re
 from pathlib import Path
@@ -189,6 +190,21 @@ def test_obstacle_segments_include_the_cars_sides(layout):
     # every car on the belt lies within the belt's extent
     xs = [layout.cars.car_pose_w(i, p_b).x for i in cars]
     assert min(xs) >= layout.belt.start_m and max(xs) <= layout.belt.end_m
+
+
+@pytest.mark.parametrize("belt_yaw_rad, car_yaw_rad", [(0.0, 0.0), (0.7, -0.2), (-2.9, 3.1)])
+def test_obstacle_segments_are_the_car_corners_bit_for_bit(layout, belt_yaw_rad, car_yaw_rad):
+    """The batched car sides equal the sides of car_corners_w, car by car, to the last bit,
+    also on a turned belt with turned cars (there the matmuls round)."""
+    belt = dataclasses.replace(layout.belt, frame_w=Pose2D(1.3, -0.4, belt_yaw_rad))
+    cars = dataclasses.replace(layout.cars, belt=belt, yaw_on_belt_rad=car_yaw_rad)
+    turned = dataclasses.replace(layout, belt=belt, cars=cars)
+    for p_b in (0.0, 2.4, -7.77, 123.456):
+        corners = [turned.car_corners_w(i, p_b) for i in turned.cars_on_belt(p_b)]
+        expected = np.concatenate([turned._static_segments_w, *[
+            np.stack([c, np.roll(c, -1, axis=0)], axis=1) for c in corners]])
+        got = turned.obstacle_segments_w(p_b)
+        assert got.shape == expected.shape and np.array_equal(got, expected)
 
 
 def test_speed_changes_stop_and_restart(tmp_path, text):
