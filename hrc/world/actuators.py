@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, wrap_angle, wrap_scalar
+from navstack.geometry import FloatArray, wrap_angle
 from navstack.kinematics import WheelStates, per_wheel
 
 
@@ -53,6 +53,8 @@ class WheelActuators:
         self.steer: list[float] = np.array(initial_steer_rad, dtype=float).tolist()
         self.steer_rate: list[float] = [0.0] * len(self.steer)
         self.drive_rate: list[float] = np.array(initial_drive_rate_rad_s, dtype=float).tolist()
+        self._gains_dt_s = math.nan
+        self._gains_of_dt = (math.nan, math.nan, math.nan)
 
     @property
     def steer_rad(self) -> FloatArray:
@@ -74,11 +76,9 @@ class WheelActuators:
         The actuators do not feel the tyre loads, so the world advances them over all its
         substeps at once.
         """
-        c = self.config
         wheels, max_rate = len(self.steer), self.max_steer_rate_rad_s
-        steer_gain = first_order_gain(c.steer_time_constant_s, dt_s)
-        drive_gain = first_order_gain(c.drive_time_constant_s, dt_s)
-        max_change = c.max_drive_accel_rad_s2 * dt_s
+        steer_gain, drive_gain, max_change = self._gains(dt_s)
+        pi, two_pi = math.pi, 2.0 * math.pi
         states = [([0.0] * wheels, [0.0] * wheels) for _ in range(steps)]
         for w, (psi, psi_dot, theta_dot, rate_cmd, drive_cmd) in enumerate(zip(
                 self.steer, self.steer_rate, self.drive_rate, per_wheel(steer_rate_cmd, wheels),
@@ -86,7 +86,7 @@ class WheelActuators:
             rate_cmd = _clip(rate_cmd, max_rate)
             for steer, drive in states:
                 psi_dot += (rate_cmd - psi_dot) * steer_gain
-                psi = wrap_scalar(psi + psi_dot * dt_s)
+                psi = pi - (pi - (psi + psi_dot * dt_s)) % two_pi      # wrap_scalar, inline
                 # the drive's lag, then its acceleration limit on the change (_clip, inline)
                 change = theta_dot + (drive_cmd - theta_dot) * drive_gain - theta_dot
                 theta_dot += max_change if change > max_change else \
@@ -94,6 +94,17 @@ class WheelActuators:
                 steer[w], drive[w] = psi, theta_dot
             self.steer[w], self.steer_rate[w], self.drive_rate[w] = psi, psi_dot, theta_dot
         return states
+
+    def _gains(self, dt_s: float) -> tuple[float, float, float]:
+        """(steering gain, drive gain, largest drive-rate change) of a step of dt_s, computed
+        for the first dt_s and kept while dt_s stays the same (the world's substep)."""
+        if self._gains_dt_s != dt_s:
+            c = self.config
+            self._gains_dt_s = dt_s
+            self._gains_of_dt = (first_order_gain(c.steer_time_constant_s, dt_s),
+                                 first_order_gain(c.drive_time_constant_s, dt_s),
+                                 c.max_drive_accel_rad_s2 * dt_s)
+        return self._gains_of_dt
 
     def measure(self, rng: np.random.Generator) -> WheelStates:
         """Encoder readings: noisy, the steering angle quantised."""

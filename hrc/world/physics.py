@@ -44,6 +44,10 @@ class WorldConfig(StrictConfig):
                               f"(the tyre law is stiff), got {self.dt_s / self.substeps:g} s")
 
 
+_SET_FORCE = pymunk.Body.force.fset
+_SET_TORQUE = pymunk.Body.torque.fset
+
+
 def box_inertia_kg_m2(mass_kg: float, length_m: float, width_m: float) -> float:
     return mass_kg * (length_m**2 + width_m**2) / 12.0
 
@@ -77,6 +81,7 @@ class MovingFloorWorld:
         self.wheel_forces_w = np.zeros((wheels, 2))
         self._wheel_xy = geometry.wheel_xy_m
         self._rotation_t = np.empty((2, 2))          # R(theta)^T, refilled every substep
+        self._patch_length_m = config.tyres.contact_patch_length_m
 
     @property
     def pose_w(self) -> Pose2D:
@@ -114,8 +119,7 @@ class MovingFloorWorld:
         arms_w = self._arms_w(theta)
         points = [(ax + x, ay + y) for ax, ay in arms_w]
         roll_dirs = [(math.cos(steer + theta), math.sin(steer + theta)) for steer in steer_rad]
-        v_floor = self.surface.mean_velocities_along(
-            points, roll_dirs, self.config.tyres.contact_patch_length_m, t_s)
+        v_floor = self.surface.mean_velocities_along(points, roll_dirs, self._patch_length_m, t_s)
         radius = self.geometry.wheel_radius_m
         slip = [(vx + omega * -ay - fx - ux * (rate * radius),
                  vy + omega * ax - fy - uy * (rate * radius))
@@ -131,18 +135,26 @@ class MovingFloorWorld:
         return self._wheel_xy.dot(rotation_t).tolist()
 
     def _apply_forces(self, position: tuple[float, float], points: list[tuple[float, float]],
-                      forces: list[tuple[float, float]]) -> None:
+                      forces: list[tuple[float, float]], force_sum: list[tuple[float, float]]
+                      ) -> list[tuple[float, float]]:
         """Set the body's force, and its torque about its centre at ``position``, to those of
         the forces at their points, summed as pymunk's ``apply_force_at_world_point`` sums
-        them (pymunk clears both after every step, and nothing else pushes the body)."""
+        them (pymunk clears both after every step, and nothing else pushes the body); return
+        ``force_sum + forces`` wheel by wheel (the step's running sum, in the same loop)."""
         x, y = position
         fx = fy = torque = 0.0
-        for (px, py), (force_x, force_y) in zip(points, forces, strict=True):
+        new_sum = []
+        for (px, py), (force_x, force_y), (sum_x, sum_y) in zip(points, forces, force_sum,
+                                                                strict=True):
             fx += force_x
             fy += force_y
             torque += (px - x) * force_y - (py - y) * force_x
-        self.body.force = (fx, fy)
-        self.body.torque = torque
+            new_sum.append((sum_x + force_x, sum_y + force_y))
+        # the properties' setters themselves: ``body.force = ...`` would first go through
+        # pymunk's Python-level __setattr__ (a typing shim), at every substep
+        _SET_FORCE(self.body, (fx, fy))
+        _SET_TORQUE(self.body, torque)
+        return new_sum
 
     def step(self, steer_rate_cmd_rad_s: FloatArray, drive_rate_cmd_rad_s: FloatArray) -> None:
         """Advance by dt with the motor commands held; update the mean wheel forces."""
@@ -154,9 +166,7 @@ class MovingFloorWorld:
         for k, (steer, drive_rate) in enumerate(wheel_states):
             position, points, slip = self._slip_w(self.t_s + k * sub_dt, steer, drive_rate)
             forces = tyre_force_list(slip, self._normal_load_n, c.tyres)
-            self._apply_forces(position, points, forces)
-            force_sum = [(sx + fx, sy + fy)
-                         for (sx, sy), (fx, fy) in zip(force_sum, forces, strict=True)]
+            force_sum = self._apply_forces(position, points, forces, force_sum)
             self.space.step(sub_dt)
         self.wheel_forces_w = np.array(force_sum).reshape(-1, 2) / c.substeps
         self.t_s += c.dt_s

@@ -105,9 +105,10 @@ def test_tyre_forces_load_the_body_as_pymunk_applies_them():
         world.body.position = reference.position = position
         points = [tuple(p) for p in (rng.normal(0.0, 0.4, (4, 2)) + position).tolist()]
         forces = [tuple(f) for f in rng.normal(0.0, 200.0, (4, 2)).tolist()]
-        world._apply_forces(world.body.position, points, forces)
+        sums = world._apply_forces(world.body.position, points, forces, [(1.0, -2.0)] * 4)
         reference.force, reference.torque = (0.0, 0.0), 0.0
         for force, point in zip(forces, points, strict=True):
             reference.apply_force_at_world_point(force, point)
         assert tuple(world.body.force) == tuple(reference.force)
         assert world.body.torque == reference.torque
+        assert sums == [(1.0 + fx, -2.0 + fy) for fx, fy in forces]
