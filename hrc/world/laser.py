@@ -94,17 +94,22 @@ def _segment_hits(origin_w: FloatArray, dirs_w: FloatArray, angle_min_rad: float
     ranges = np.full(beams, np.inf)
     if len(segments_w) == 0:
         return ranges
-    p = segments_w[:, 0, :] - origin_w                       # w_j, (N, 2)
-    e = segments_w[:, 1, :] - segments_w[:, 0, :]            # e_j
+    starts = segments_w[:, 0, :]
+    p = starts - origin_w                                    # w_j, (N, 2)
+    e = segments_w[:, 1, :] - starts                         # e_j
     first, last = _beam_intervals(p, p + e, angle_min_rad, increment_rad, beams)
     counts = np.maximum(last - first + 1, 0)
-    seg = np.repeat(np.tile(np.arange(len(p)), 2), counts)  # (K,) candidate (beam, segment)
-    beam = np.arange(counts.sum()) + np.repeat(first - (np.cumsum(counts) - counts), counts)
-    ex, ey, wx, wy = e[:, 0].take(seg), e[:, 1].take(seg), p[:, 0].take(seg), p[:, 1].take(seg)
-    dx, dy = dirs_w[:, 0].take(beam), dirs_w[:, 1].take(beam)
+    # the candidates' segment columns in one repeat (each segment once per copy of its
+    # interval), w x e of each segment computed once
+    ex, ey, wx, wy = e[:, 0], e[:, 1], p[:, 0], p[:, 1]
+    per_segment = np.array([ex, ey, wx, wy, wx * ey - wy * ex])
+    ex, ey, wx, wy, w_cross_e = np.repeat(np.concatenate([per_segment, per_segment], axis=1),
+                                          counts, axis=1)   # (K,) each
+    beam = np.arange(len(ex)) + np.repeat(first - (np.cumsum(counts) - counts), counts)
+    dx, dy = dirs_w.T.take(beam, axis=1)
     denom = dx * ey - dy * ex                                # d x e
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (wx * ey - wy * ex) / denom                      # (w x e) / (d x e)
+        t = w_cross_e / denom                                # (w x e) / (d x e)
         u = (wx * dy - wy * dx) / denom                      # (w x d) / (d x e)
     hit = (np.abs(denom) > _PARALLEL_EPS) & (t > 0.0) & (u >= 0.0) & (u <= 1.0)
     np.minimum.at(ranges, beam[hit], t[hit])
