@@ -8,6 +8,8 @@ import pytest
 
 from hrc.world.laser import (
     LaserScannerSim,
+    _beam_intervals,
+    _segment_hits,
     cast_fan,
     polygon_segments,
     rectangle_segments,
@@ -185,3 +187,37 @@ def test_rectangles_and_footprints():
     scan = sim.scan(0, pose, 0.0, other)
     central = int(np.argmin(np.abs(wrap_angle(_beam_angles_w(sim, 0, pose)))))
     assert scan.ranges_m[central] == pytest.approx(3.0 - 0.515, abs=1e-9)
+
+
+def _former_segment_hits(origin_w, dirs_w, angle_min_rad, increment_rad, segments_w):
+    """The candidate test as it was written before its columns were gathered in one repeat:
+    the reference twin of ``_segment_hits``, which must give the same floats."""
+    ranges = np.full(len(dirs_w), np.inf)
+    p = segments_w[:, 0, :] - origin_w
+    e = segments_w[:, 1, :] - segments_w[:, 0, :]
+    first, last = _beam_intervals(p, p + e, angle_min_rad, increment_rad, len(dirs_w))
+    counts = np.maximum(last - first + 1, 0)
+    seg = np.repeat(np.tile(np.arange(len(p)), 2), counts)
+    beam = np.arange(counts.sum()) + np.repeat(first - (np.cumsum(counts) - counts), counts)
+    ex, ey, wx, wy = e[:, 0].take(seg), e[:, 1].take(seg), p[:, 0].take(seg), p[:, 1].take(seg)
+    dx, dy = dirs_w[:, 0].take(beam), dirs_w[:, 1].take(beam)
+    denom = dx * ey - dy * ex
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (wx * ey - wy * ex) / denom
+        u = (wx * dy - wy * dx) / denom
+    hit = (np.abs(denom) > 1e-12) & (t > 0.0) & (u >= 0.0) & (u <= 1.0)
+    np.minimum.at(ranges, beam[hit], t[hit])
+    return ranges
+
+
+def test_segment_hits_equal_their_former_twin_bit_for_bit():
+    rng = np.random.default_rng(12)
+    for beams, fov_deg in ((181, 270.0), (541, 270.0), (721, 360.0)):
+        increment = math.radians(fov_deg) / (beams - 1)
+        for _ in range(20):
+            segments = rng.uniform(-8.0, 8.0, (int(rng.integers(1, 80)), 2, 2))
+            origin, angle_min = rng.uniform(-2.0, 2.0, 2), float(rng.uniform(-4.0, 4.0))
+            angles = angle_min + increment * np.arange(beams)
+            dirs = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+            args = (origin, dirs, angle_min, increment, segments)
+            assert np.array_equal(_segment_hits(*args), _former_segment_hits(*args))
