@@ -65,8 +65,11 @@ using 2D laser rangefinder", IROS 2005: split-and-merge; Borges & Aldon, J. Inte
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
+import operator
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -153,6 +156,14 @@ class ScanFeatures:
 Run = tuple[int, int]       # (start, end) indices of a run of points, inclusive
 
 
+@functools.lru_cache(maxsize=16)
+def _breakpoint_sines(increment_rad: float, lam_rad: float,
+                      bridged: int) -> tuple[FloatArray, FloatArray]:
+    """sin(dphi) and sin(lambda - dphi) for steps of 0..bridged beams (the same every scan)."""
+    table = np.arange(bridged + 1) * increment_rad
+    return _readonly(np.sin(table)), _readonly(np.sin(lam_rad - table))
+
+
 def _cluster_bounds(ranges_m: FloatArray, increment_rad: float, beams: np.ndarray,
                     xy: FloatArray, config: FeatureConfig) -> list[int]:
     """Cluster c (step 2) is returns ``bounds[c]:bounds[c + 1]``, for the returns of
@@ -161,11 +172,10 @@ def _cluster_bounds(ranges_m: FloatArray, increment_rad: float, beams: np.ndarra
     dphi = step * increment_rad
     lam = math.radians(config.breakpoint_incidence_deg)
     bridged = config.max_gap_beams + 1          # longer steps break anyway: sin of these only
-    table = np.arange(bridged + 1) * increment_rad
+    sin_dphi, sin_rest = _breakpoint_sines(increment_rad, lam, bridged)
     small = np.minimum(step, bridged)
     with np.errstate(divide="ignore", invalid="ignore"):
-        d_max = (np.minimum(ranges_m[:-1], ranges_m[1:]) * np.sin(table)[small]
-                 / np.sin(lam - table)[small])
+        d_max = np.minimum(ranges_m[:-1], ranges_m[1:]) * sin_dphi[small] / sin_rest[small]
     d_max = d_max + config.breakpoint_sigmas * config.range_noise_m
     gap_x, gap_y = xy[:, 1:] - xy[:, :-1]
     jump = np.sqrt(gap_x * gap_x + gap_y * gap_y)                   # np.linalg.norm(gap, axis=1)
@@ -184,55 +194,43 @@ def clusters(ranges_m: FloatArray, increment_rad: float, points_r: FloatArray,
     return [beams[start:end] for start, end in itertools.pairwise(bounds)]     # np.split
 
 
-def _chord_distances(xy: FloatArray, runs: list[Run]) -> tuple[list[float], FloatArray]:
-    """For runs (in order, sharing at most an end point) of >= 3 points xy (2, n): the largest
-    distance of an inner point from the chord through the run's end points, and the distances
-    (n,) of all points (-1 for the first point of a run, 0 outside the runs)."""
-    k = len(runs)
-    ends = xy.take([start for start, _ in runs] + [end for _, end in runs], axis=1).tolist()
-    x0, y0, x1, y1 = ends[0][:k], ends[1][:k], ends[0][k:], ends[1][k:]
-    chord_x = [b - a for a, b in zip(x0, x1, strict=True)]
-    chord_y = [b - a for a, b in zip(y0, y1, strict=True)]
-    length = [math.hypot(cx, cy) for cx, cy in zip(chord_x, chord_y, strict=True)]
-    divisor = [1.0 if chord < 1e-12 else chord for chord in length]    # no chord: see below
-    rows = [[0.0] * (2 * k + 1) for _ in range(4)] + [[1.0] * (2 * k + 1)]
-    for row, values in zip(rows, (x0, y0, chord_x, chord_y, divisor), strict=True):
-        row[1::2] = values                  # per segment: gap, run but its last point, gap, ...
-    bounds = [0, *itertools.chain.from_iterable(runs), xy.shape[1]]
-    counts = [b - a for a, b in itertools.pairwise(bounds)]
-    x_0, y_0, c_x, c_y, lengths = np.repeat(np.array(rows), counts, axis=1)
-    rel_x, rel_y = xy[0] - x_0, xy[1] - y_0
-    dist = np.abs(rel_x * c_y - rel_y * c_x) / lengths
-    if divisor != length:                   # no chord: the distance from the first point
-        no_chord = [False] * (2 * k + 1)
-        no_chord[1::2] = [chord < 1e-12 for chord in length]
-        dist = np.where(np.repeat(no_chord, counts), np.hypot(rel_x, rel_y), dist)
-    dist[bounds[1:-1:2]] = -1.0                # the first point is no candidate either
-    return np.maximum.reduceat(dist, bounds[1:-1:2]).tolist(), dist
+def _farthest(xs: list[float], ys: list[float], start: int, end: int) -> tuple[float, int]:
+    """The largest distance of an inner point of run [start, end] (>= 3 points) from the chord
+    through its end points, and the first point that far (the first point's distance if the
+    end points coincide)."""
+    x0, y0 = xs[start], ys[start]
+    chord_x, chord_y = xs[end] - x0, ys[end] - y0
+    length = math.hypot(chord_x, chord_y)
+    inner_x, inner_y = xs[start + 1:end], ys[start + 1:end]
+    if length < 1e-12:
+        dist = np.hypot(np.subtract(inner_x, x0), np.subtract(inner_y, y0)).tolist()
+    else:
+        dist = [abs((x - x0) * chord_y - (y - y0) * chord_x) / length
+                for x, y in zip(inner_x, inner_y, strict=True)]
+    farthest = max(dist)
+    return farthest, start + 1 + dist.index(farthest)
 
 
-def _split_runs(xy: FloatArray, runs: list[Run], threshold_m: float) -> list[Run]:
-    """Iterative end-point fit of runs (in order) of points xy (2, n), all runs of one depth at
-    once: the runs it leaves, in order (step 3)."""
-    done = [(start, end) for start, end in runs if end - start < 2]
-    todo = [(start, end) for start, end in runs if end - start >= 2]
+def _split_runs(xs: list[float], ys: list[float], runs: list[Run],
+                threshold_m: float) -> list[Run]:
+    """Iterative end-point fit of runs (in order) of points (xs, ys): the runs it leaves, in
+    order (step 3). The split point belongs to both halves."""
+    done, todo = [], list(runs)
     while todo:
-        best, dist = _chord_distances(xy, todo)
-        deeper = []
-        for (start, end), farthest in zip(todo, best, strict=True):
-            if farthest <= threshold_m:
-                done.append((start, end))
+        start, end = todo.pop()
+        if end - start >= 2:
+            farthest, k = _farthest(xs, ys, start, end)
+            if farthest > threshold_m:
+                todo += [(start, k), (k, end)]
                 continue
-            k = start + int(dist[start:end].argmax())          # the first farthest point,
-            for half in ((start, k), (k, end)):                 # which belongs to both halves
-                (deeper if half[1] - half[0] >= 2 else done).append(half)
-        todo = deeper
+        done.append((start, end))
     return sorted(done)
 
 
 def split(points: FloatArray, threshold_m: float) -> list[Run]:
     """Iterative end-point fit: inclusive index runs (start, end), in order (step 3)."""
-    return _split_runs(np.array(points.T), [(0, len(points) - 1)], threshold_m)
+    xs, ys = points.T.tolist()
+    return _split_runs(xs, ys, [(0, len(points) - 1)], threshold_m)
 
 
 Line = tuple[float, float]      # (alpha rad, rho m), Hessian normal form in R
@@ -251,52 +249,43 @@ def _normal(line: Line) -> list[float]:
     return [math.cos(line[0]), math.sin(line[0])]
 
 
-Prefix = tuple[list[float], FloatArray]    # a cluster's mean, prefix sums (n + 1, 5) about it
-
-
-def _prefix_moments(xy: FloatArray, clusters: list[Run]) -> list[Prefix]:
-    """For RunFits of each cluster of points xy (2, n): its mean, and the prefix sums of x, y,
-    xx, yy, xy about the mean, from 0; all clusters at once, each zero-padded to one length
-    and summed in order."""
-    n = [end - start + 1 for start, end in clusters]
-    cols = np.arange(max(n))
-    coords = xy.take(np.array([start for start, _ in clusters])[:, None] + cols, axis=1,
-                     mode="clip")
-    coords[:, cols >= np.array(n)[:, None]] = 0.0
-    origins = coords.cumsum(axis=2)[:, :, -1] / n                     # points.mean(axis=0)
-    moments = np.zeros((5, len(n), len(cols) + 1))
-    d = moments[:2, :, 1:]
-    np.subtract(coords, origins[:, :, None], out=d)
-    np.multiply(d, d, out=moments[2:4, :, 1:])
-    np.multiply(d[0], d[1], out=moments[4, :, 1:])
-    cum = moments.cumsum(axis=2).transpose(1, 2, 0).copy()          # (K, width + 1, 5)
-    return [(origin, cum[k, :m + 1])
-            for k, (origin, m) in enumerate(zip(origins.T.tolist(), n, strict=True))]
+def _prefix_sums(values: Iterable[float]) -> list[float]:
+    """0, then the running sums of values (in order, as numpy's cumsum)."""
+    return list(itertools.accumulate(values, initial=0.0))
 
 
 class RunFits:
     """The TLS line of any run of one cluster's points in O(1), from prefix sums of moments.
 
-    The points are centred on their mean first, which keeps the sums well conditioned. The
-    cluster may be points[first:] of a larger array; runs are in that array's indices.
+    The cluster is points[first..last] (all points by default); runs are in the indices of
+    points (n, 2), whose coordinates xs, ys may be given as lists. The points are centred on
+    the cluster's mean first, which keeps the sums well conditioned.
     """
 
-    def __init__(self, points_r: FloatArray, prefix: Prefix | None = None,
-                 first: int = 0) -> None:
+    def __init__(self, points_r: FloatArray, first: int = 0, last: int | None = None,
+                 xs: list[float] | None = None, ys: list[float] | None = None) -> None:
         self.points = points_r
-        self._origin, self._cum = prefix or _prefix_moments(np.array(points_r.T),
-                                                            [(0, len(points_r) - 1)])[0]
+        last = len(points_r) - 1 if last is None else last
+        if xs is None or ys is None:
+            xs, ys = points_r.T.tolist()
+        xs, ys = xs[first:last + 1], ys[first:last + 1]
+        n = len(xs)
+        ox, oy = functools.reduce(operator.add, xs) / n, functools.reduce(operator.add, ys) / n
+        dx, dy = [x - ox for x in xs], [y - oy for y in ys]
+        self._origin = ox, oy                                           # points.mean(axis=0)
+        self._sums = (_prefix_sums(dx), _prefix_sums(dy), _prefix_sums(map(operator.mul, dx, dx)),
+                      _prefix_sums(map(operator.mul, dy, dy)),
+                      _prefix_sums(map(operator.mul, dx, dy)))
         self._first = first
         self._fits: dict[Run, bool] = {}
 
     def _moments(self, start: int, end: int) -> tuple[int, float, float, float, float, float]:
         """Count, centroid (about the mean) and central second moments of a run."""
-        n = end - start + 1
-        ax, ay, axx, ayy, axy = self._cum[end + 1 - self._first].tolist()
-        bx, by, bxx, byy, bxy = self._cum[start - self._first].tolist()
-        cx, cy = (ax - bx) / n, (ay - by) / n
-        return (n, cx, cy, (axx - bxx) - n * cx * cx, (ayy - byy) - n * cy * cy,
-                (axy - bxy) - n * cx * cy)
+        n, a, b = end - start + 1, end + 1 - self._first, start - self._first
+        sx, sy, sxx, syy, sxy = self._sums
+        cx, cy = (sx[a] - sx[b]) / n, (sy[a] - sy[b]) / n
+        return (n, cx, cy, (sxx[a] - sxx[b]) - n * cx * cx, (syy[a] - syy[b]) - n * cy * cy,
+                (sxy[a] - sxy[b]) - n * cx * cy)
 
     def line(self, start: int, end: int) -> Line:
         """TLS line through points[start..end] (inclusive)."""
@@ -344,25 +333,46 @@ def _refinable(first: Run, second: Run) -> bool:
     return not (s_b > e_a + 1 or e_a - s_a < 1 or e_b - s_b < 1 or e_b - s_a < 3)
 
 
-def _crossovers(points_r: FloatArray, unions: list[Run],
-                lines: list[tuple[Line, Line]]) -> list[int]:
-    """For unions of two adjacent runs A and B of points (n, 2) and the lines fitted to them:
-    the last point k of A (counted from the union's start) minimising ``sum_{i <= k} d_A(i)^2
-    + sum_{i > k} d_B(i)^2``, each keeping >= 2 points; all unions at once."""
-    n = [end - start + 1 for start, end in unions]
-    if len(unions) == 1:
-        union = points_r[unions[0][0]:unions[0][1] + 1][None]
-    else:                                                 # (K, width, 2), any points beyond
-        union = points_r.take(np.array([start for start, _ in unions])[:, None]
-                              + np.arange(max(n)), axis=0, mode="clip")
-    normals = np.array([[_normal(a), _normal(b)] for a, b in lines])     # (K, line, 2)
-    rho = np.array([[a[1], b[1]] for a, b in lines])
-    d_a = (np.matvec(union, normals[:, 0]) - rho[:, :1]) ** 2
-    d_b = (np.matvec(union, normals[:, 1]) - rho[:, 1:]) ** 2
-    total_b = [np.add.reduce(row[:m]) for row, m in zip(d_b, n, strict=True)]
-    cost = d_a.cumsum(axis=1) + (np.array(total_b)[:, None] - d_b.cumsum(axis=1))
-    return [int(row[1:m - 2].argmin()) + 1                  # A takes the union's [:k + 1]
-            for row, m in zip(cost, n, strict=True)]
+def _numpy_sum(values: list[float]) -> float:
+    """np.add.reduce of values, in plain floats: numpy's pairwise summation (eight partial sums
+    for up to 128 values, halves of a multiple of eight beyond), so the sum rounds the same."""
+    n = len(values)
+    if n < 8:
+        total = 0.0
+        for value in values:
+            total += value
+        return total
+    if n > 128:
+        half = n // 2 - (n // 2) % 8
+        return _numpy_sum(values[:half]) + _numpy_sum(values[half:])
+    partial, stop = values[:8], n - n % 8
+    for i in range(8, stop, 8):
+        partial = [a + b for a, b in zip(partial, values[i:i + 8], strict=True)]
+    r0, r1, r2, r3, r4, r5, r6, r7 = partial
+    total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for value in values[stop:]:
+        total += value
+    return total
+
+
+def _crossover(points_r: FloatArray, start: int, end: int, line_a: Line, line_b: Line) -> int:
+    """For the union [start, end] of two adjacent runs A and B of points (n, 2) and the lines
+    fitted to them: the last point k of A (counted from start) minimising ``sum_{i <= k}
+    d_A(i)^2 + sum_{i > k} d_B(i)^2``, each keeping >= 2 points.
+
+    Unions are a dozen points or so: plain floats but for the dot products with the normals,
+    which numpy's matvec rounds its own way (with a fused multiply-add).
+    """
+    (alpha_a, rho_a), (alpha_b, rho_b) = line_a, line_b
+    normals = [[math.cos(alpha_a), math.sin(alpha_a)], [math.cos(alpha_b), math.sin(alpha_b)]]
+    dot_a, dot_b = np.matvec(points_r[start:end + 1], np.array(normals)).tolist()
+    sq_a = [(d := dot - rho_a) * d for dot in dot_a]
+    sq_b = [(d := dot - rho_b) * d for dot in dot_b]
+    total_b, stop = _numpy_sum(sq_b), end - start - 1
+    cost = [a + (total_b - b) for a, b in zip(itertools.accumulate(sq_a[:stop]),
+                                              itertools.accumulate(sq_b[:stop]), strict=True)]
+    cost[0] = math.inf                                    # A keeps >= 2 points
+    return cost.index(min(cost))                          # A takes the union's [:k + 1]
 
 
 def refine_breaks(fits: RunFits, runs: list[Run]) -> list[Run]:
@@ -376,8 +386,7 @@ def refine_breaks(fits: RunFits, runs: list[Run]) -> list[Run]:
     for i in range(len(runs) - 1):
         (s_a, e_a), (s_b, e_b) = runs[i], runs[i + 1]
         if _refinable(runs[i], runs[i + 1]):
-            (k,) = _crossovers(fits.points, [(s_a, e_b)],
-                               [(fits.line(s_a, e_a), fits.line(s_b, e_b))])
+            k = _crossover(fits.points, s_a, e_b, fits.line(s_a, e_a), fits.line(s_b, e_b))
             runs[i], runs[i + 1] = (s_a, s_a + k), (s_a + k + 1, e_b)
     return runs
 
@@ -394,44 +403,24 @@ def _merge_and_refine(fits: RunFits, runs: list[Run], threshold_m: float,
     return runs
 
 
-def _by_cluster(runs: list[Run], clusters: list[Run]) -> list[list[Run]]:
-    """The runs (in order) of each cluster (in order)."""
-    groups: list[list[Run]] = [[] for _ in clusters]
-    k = 0
-    for run in runs:
-        while run[0] > clusters[k][1]:
-            k += 1
-        groups[k].append(run)
-    return groups
-
-
 def segment_clusters(points_r: FloatArray, xy: FloatArray, clusters: list[Run],
                      threshold_m: float, max_rounds: int = 4) -> list[Run]:
     """Split, then merge and refine until nothing more merges (step 3): the runs of clusters
     (start, end) (in order) of points (n, 2) (and xy, their transpose), in order.
 
-    A cluster split in two (mostly a corner) settles in one round: its two runs merge, or the
-    break between them is refined and they still do not; those refinements are done together.
+    Each cluster is a few dozen points, so this works in plain floats, one cluster at a time
+    (numpy's cost per call would dominate); only the dot products with the line normals use
+    numpy, whose matvec rounds them its own way (with a fused multiply-add).
     """
-    groups = _by_cluster(_split_runs(xy, clusters, threshold_m), clusters)
-    split_up = [k for k, runs in enumerate(groups) if len(runs) > 1]
-    if not split_up:
-        return [runs[0] for runs in groups]
-    pairs: list[tuple[int, Run, tuple[Line, Line]]] = []
-    for k, prefix in zip(split_up, _prefix_moments(xy, [clusters[k] for k in split_up]),
-                         strict=True):
-        fits, runs = RunFits(points_r, prefix, clusters[k][0]), groups[k]
-        if len(runs) > 2:
-            groups[k] = _merge_and_refine(fits, runs, threshold_m, max_rounds)
-        elif fits.fits(runs[0][0], runs[1][1], threshold_m):
-            groups[k] = [(runs[0][0], runs[1][1])]
-        elif _refinable(*runs):
-            pairs.append((k, (runs[0][0], runs[1][1]), (fits.line(*runs[0]), fits.line(*runs[1]))))
-    if pairs:
-        cuts = _crossovers(points_r, [union for _, union, _ in pairs], [ab for _, _, ab in pairs])
-        for (k, (start, end), _), cut in zip(pairs, cuts, strict=True):
-            groups[k] = [(start, start + cut), (start + cut + 1, end)]
-    return [run for runs in groups for run in runs]
+    xs, ys = xy.tolist()
+    segmented = []
+    for first, last in clusters:
+        runs = _split_runs(xs, ys, [(first, last)], threshold_m)
+        if len(runs) > 1:
+            runs = _merge_and_refine(RunFits(points_r, first, last, xs, ys), runs, threshold_m,
+                                     max_rounds)
+        segmented += runs
+    return segmented
 
 
 def segment_cluster(points_r: FloatArray, threshold_m: float, max_rounds: int = 4) -> list[Run]:
@@ -528,13 +517,16 @@ def _line_features(points_r: FloatArray, xy: FloatArray, dirs: FloatArray, runs:
         if math.dist(*end_points) >= config.min_length_m)
 
 
-def extract_lines(scan: LaserScan, mount: LaserMount,
-                  config: FeatureConfig) -> tuple[LineFeature, ...]:
-    """The line features (steps 1-4) of one scan, in R, in scan order."""
+def extract_lines(scan: LaserScan, mount: LaserMount, config: FeatureConfig,
+                  points_r: FloatArray | None = None) -> tuple[LineFeature, ...]:
+    """The line features (steps 1-4) of one scan, in R, in scan order; points_r is
+    ``scan.points_r(mount)`` if the caller has it already."""
     beams = np.flatnonzero(np.isfinite(scan.ranges_m))
     if len(beams) == 0:
         return ()
-    points = scan.points_r(mount).take(beams, axis=0)                  # (n, 2), the returns
+    if points_r is None:
+        points_r = scan.points_r(mount)
+    points = points_r.take(beams, axis=0)                               # (n, 2), the returns
     xy = np.array(points.T)
     ranges = scan.ranges_m[beams]
     bounds = _cluster_bounds(ranges, scan.angle_increment_rad, beams, xy, config)
@@ -652,8 +644,9 @@ def find_corners(lines: tuple[LineFeature, ...] | list[LineFeature],
     return tuple(corners)
 
 
-def extract_features(scan: LaserScan, mount: LaserMount,
-                     config: FeatureConfig = FeatureConfig()) -> ScanFeatures:
-    """Lines and corners of one scan, in R."""
-    lines = extract_lines(scan, mount, config)
+def extract_features(scan: LaserScan, mount: LaserMount, config: FeatureConfig = FeatureConfig(),
+                     points_r: FloatArray | None = None) -> ScanFeatures:
+    """Lines and corners of one scan, in R; points_r is ``scan.points_r(mount)`` if the caller
+    has it already."""
+    lines = extract_lines(scan, mount, config, points_r)
     return ScanFeatures(scan.stamp_s, scan.scanner, lines, find_corners(lines, config))

@@ -127,8 +127,9 @@ class EkfLocalizer:
         for scan in self.laser.scan_all(true_pose_w, t_s, obstacles,
                                         self.environment.obstacle_circles_w()):
             mount = self.laser.mounts[scan.scanner]
-            points_r.append(scan.points_r(mount)[scan.valid])
-            found = extract_features(scan, mount, self.features)
+            points = scan.points_r(mount)
+            points_r.append(points[scan.valid])
+            found = extract_features(scan, mount, self.features, points)
             matched_lines = set()
             for k, line in enumerate(found.lines):
                 if self.ekf.update_line(line.alpha_rad, line.rho_m, line.cov,
