@@ -25,9 +25,10 @@ using 2D laser rangefinder", IROS 2005: split-and-merge; Borges & Aldon, J. Inte
    runs). Runs shorter than ``min_points`` or ``min_length_m`` are dropped. The TLS line of any
    run comes in O(1) from prefix sums of the cluster's moments (:class:`RunFits`); the squared
    distances from it add up to the smaller eigenvalue of the run's scatter, so a union whose
-   mean square exceeds ``split_distance_m^2`` cannot merge and needs no residuals. The runs of
-   one depth of all clusters are split together, and a cluster split in two (a corner) settles
-   in one round, so those refinements are done together too.
+   mean square exceeds ``split_distance_m^2`` cannot merge and needs no residuals. A cluster
+   is a few dozen points, so step 3 works in plain floats, one cluster at a time; only the dot
+   products with line normals go through numpy (its matvec rounds them with a fused
+   multiply-add, which plain floats cannot repeat).
 4. Line fit (orthogonal regression) in Hessian normal form ``x cos alpha + y sin alpha = rho``,
    rho >= 0: with the centroid c and scatter S of the points::
 

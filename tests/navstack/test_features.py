@@ -13,6 +13,8 @@ from navstack.features import (
     FeatureConfig,
     LineFeature,
     RunFits,
+    _crossover,
+    _numpy_sum,
     clusters,
     extract_features,
     find_corners,
@@ -326,3 +328,33 @@ def test_corner_covariance_is_j_c_jt():
     C = np.zeros((4, 4))
     C[:2, :2], C[2:, 2:] = first.cov, second.cov
     np.testing.assert_allclose(cov, J @ C @ J.T, rtol=1e-12)
+
+
+def test_numpy_sum_rounds_as_numpy_add_reduce():
+    # the plain-float twin of numpy's pairwise summation must give the same float
+    rng = np.random.default_rng(7)
+    for n in [*range(0, 40), 127, 128, 129, 200, 300, 1000]:
+        values = rng.normal(size=n) * 10.0 ** rng.uniform(-6, 3, size=n)
+        assert _numpy_sum(values.tolist()) == float(np.add.reduce(values))
+
+
+def _crossover_in_numpy(points: np.ndarray, start: int, end: int, line_a, line_b) -> int:
+    """The crossover cost written with numpy arrays, as it was before the plain-float one."""
+    union = points[start:end + 1]
+    d_a = (union @ [math.cos(line_a[0]), math.sin(line_a[0])] - line_a[1]) ** 2
+    d_b = (union @ [math.cos(line_b[0]), math.sin(line_b[0])] - line_b[1]) ** 2
+    cost = d_a.cumsum() + (np.add.reduce(d_b) - d_b.cumsum())
+    return int(cost[1:end - start - 1].argmin()) + 1
+
+
+def test_crossover_is_the_numpy_formula():
+    rng = np.random.default_rng(8)
+    for _ in range(300):
+        points = _polyline(rng, 2)
+        end = int(rng.integers(4, len(points)))
+        start = int(rng.integers(0, end - 3))
+        fits = RunFits(points)
+        middle = (start + end) // 2
+        line_a, line_b = fits.line(start, middle), fits.line(middle, end)
+        assert (_crossover(points, start, end, line_a, line_b)
+                == _crossover_in_numpy(points, start, end, line_a, line_b))
