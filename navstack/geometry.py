@@ -20,6 +20,8 @@ FloatArray = NDArray[np.float64]
 
 def wrap_angle(angle: ArrayLike) -> FloatArray | float:
     """Wrap an angle (or array of angles) in rad to (-pi, pi]."""
+    if isinstance(angle, float | int):      # one angle: the same float without numpy
+        return wrap_scalar(angle)
     wrapped = np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
     return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 
@@ -39,9 +41,39 @@ def rotation(theta: float) -> FloatArray:
     return np.array([[c, -s], [s, c]])
 
 
+# Scratch matrices for the fast paths below: filled and read within one call (no threads).
+# ``v @ R(theta).T`` rounds as OpenBLAS's kernels do (with FMA), and which kernel runs depends
+# on the shape and on the memory layout of the operands, so each fast path uses the layout that
+# gives the same bits: ``R v`` for one vector, ``V R^T`` (R^T C-ordered) for N >= 2 rows
+# (``ndarray.dot``: the same BLAS call as ``@`` here, with less overhead).
+_ROTATION = np.empty((2, 2))
+_ROTATION_T = np.empty((2, 2))
+_VECTOR = np.empty(2)
+
+
 def rotate(vectors: ArrayLike, theta: float) -> FloatArray:
     """Rotate vectors of shape (..., 2) by theta (rad)."""
-    return np.asarray(vectors, dtype=float) @ rotation(theta).T
+    v = np.asarray(vectors, dtype=float)
+    c, s = math.cos(theta), math.sin(theta)
+    if v.shape == (2,):
+        matrix = _ROTATION
+        matrix[0, 0], matrix[0, 1], matrix[1, 0], matrix[1, 1] = c, -s, s, c
+        return matrix.dot(v)
+    if v.ndim == 2 and len(v) >= 2:
+        matrix_t = _ROTATION_T
+        matrix_t[0, 0], matrix_t[0, 1], matrix_t[1, 0], matrix_t[1, 1] = c, s, -s, c
+        return v.dot(matrix_t)
+    return v @ rotation(theta).T
+
+
+def rotate_xy(x: float, y: float, theta: float) -> tuple[float, float]:
+    """:func:`rotate` of one vector (x, y), as floats: the same numbers, less overhead."""
+    c, s = math.cos(theta), math.sin(theta)
+    matrix, vector = _ROTATION, _VECTOR
+    matrix[0, 0], matrix[0, 1], matrix[1, 0], matrix[1, 1] = c, -s, s, c
+    vector[0], vector[1] = x, y
+    rotated_x, rotated_y = matrix.dot(vector).tolist()
+    return rotated_x, rotated_y
 
 
 @dataclass(frozen=True)
@@ -58,20 +90,26 @@ class Pose2D:
 
     def transform(self, points_local: ArrayLike) -> FloatArray:
         """Map points (..., 2) from this frame into the parent frame."""
-        return rotate(points_local, self.theta) + self.position
+        rotated = rotate(points_local, self.theta)
+        if rotated.shape == (2,):
+            rotated[0] += self.x
+            rotated[1] += self.y
+        else:
+            rotated += (self.x, self.y)
+        return rotated
 
     def inverse_transform(self, points_parent: ArrayLike) -> FloatArray:
         """Map points (..., 2) from the parent frame into this frame."""
-        return rotate(np.asarray(points_parent, dtype=float) - self.position, -self.theta)
+        return rotate(np.asarray(points_parent, dtype=float) - (self.x, self.y), -self.theta)
 
     def compose(self, other: Pose2D) -> Pose2D:
         """``self * other``: the pose ``other`` (given in this frame) in the parent frame."""
-        x, y = self.transform([other.x, other.y])
-        return Pose2D(float(x), float(y), wrap_angle(self.theta + other.theta))
+        x, y = rotate_xy(other.x, other.y, self.theta)
+        return Pose2D(x + self.x, y + self.y, wrap_scalar(self.theta + other.theta))
 
     def inverse(self) -> Pose2D:
-        x, y = rotate(-self.position, -self.theta)
-        return Pose2D(float(x), float(y), wrap_angle(-self.theta))
+        x, y = rotate_xy(-self.x, -self.y, -self.theta)
+        return Pose2D(x, y, wrap_scalar(-self.theta))
 
     def distance_to(self, other: Pose2D) -> float:
         return math.hypot(self.x - other.x, self.y - other.y)
@@ -100,8 +138,8 @@ class Twist2D:
         ``twist_r.rotated(pose_w.theta)`` is the same motion in W, and
         ``twist_w.rotated(-pose_w.theta)`` brings it back into R.
         """
-        vx, vy = rotate(self.linear, theta)
-        return Twist2D(float(vx), float(vy), self.omega)
+        vx, vy = rotate_xy(self.vx, self.vy, theta)
+        return Twist2D(vx, vy, self.omega)
 
 
 def polygon_area(vertices: ArrayLike) -> float:
@@ -130,11 +168,33 @@ def clip_polygon_halfplane(vertices: ArrayLike, normal: ArrayLike, offset: float
 
 
 def point_polygon_distance_m(polygon: ArrayLike, point: ArrayLike) -> float:
-    """Distance from a point to a convex polygon (vertices counter-clockwise), 0 inside it."""
-    poly = np.asarray(polygon, float)
-    p = np.asarray(point, float)
-    a, ab = poly, np.roll(poly, -1, axis=0) - poly
-    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
-    distance = float(np.min(np.hypot(*(a + t[:, None] * ab - p).T)))
-    inside = (ab[:, 0] * (p[1] - a[:, 1]) - ab[:, 1] * (p[0] - a[:, 0]) >= 0.0).all()
-    return 0.0 if bool(inside) else distance
+    """Distance from a point to a convex polygon (vertices counter-clockwise), 0 inside it.
+
+    The point is inside if it lies left of every edge a -> b; else the distance is the
+    smallest over the edges of ``|a + t (b - a) - p|``, t the projection of p on the edge
+    clipped to [0, 1]. Plain floats over the edges (a footprint has four), with numpy's rounding
+    where it differs: ``np.divide`` for a zero-length edge, ``np.hypot`` (not ``math.hypot``)
+    for the lengths, taken only for the edges whose squared distance is within round-off of the
+    smallest, since the others cannot be nearer.
+    """
+    vertices = np.asarray(polygon, float).reshape(-1, 2).tolist()
+    if not vertices:
+        raise ValueError("point_polygon_distance_m: expected a polygon with vertices")
+    px, py = np.asarray(point, float).tolist()
+    inside = True
+    offsets = []
+    for (ax, ay), (bx, by) in zip(vertices, vertices[1:] + vertices[:1], strict=True):
+        abx, aby = bx - ax, by - ay
+        inside = inside and abx * (py - ay) - aby * (px - ax) >= 0.0
+        along, squared_length = (px - ax) * abx + (py - ay) * aby, abx * abx + aby * aby
+        t = along / squared_length if squared_length else float(np.divide(along, 0.0))
+        t = min(max(t, 0.0), 1.0)
+        offsets.append((ax + t * abx - px, ay + t * aby - py))
+    if inside:
+        return 0.0
+    squared = [dx * dx + dy * dy for dx, dy in offsets]
+    if not math.isfinite(sum(squared)):                 # NaN, inf or overflow: numpy's answer
+        return float(np.min(np.hypot(*np.array(offsets).reshape(-1, 2).T)))
+    nearest = max(min(squared) * (1.0 + 1e-9), 1e-290)
+    return min(float(np.hypot(dx, dy)) for (dx, dy), d2 in zip(offsets, squared, strict=True)
+               if d2 <= nearest)
