@@ -110,7 +110,7 @@ class SensedFloor:
         log["speed_running"].append(speed.running)
         log["newest_delivered_stamp_s"].append(self._newest_stamp_s)
         log["edge_offset_m"].append(edges.offset_y_m.copy())
-        log["edge_sigma_m"].append(edges.sigma_m.copy())
+        log["edge_sigma_m"].append(edges.sigma_m)            # a new array each time
 
     def _record_image(self, camera: int, t_s: float, world: MovingFloorWorld, result) -> None:
         log = self._log

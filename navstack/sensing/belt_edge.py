@@ -238,6 +238,8 @@ class BeltEdgeEstimator:
         self.offset_y_m = np.array([0.0, belt_map.width_m])
         self.variance_m2 = np.full(2, config.map_sigma_m ** 2)
         self.update_count = np.zeros(2, dtype=int)
+        self._normal_w = rotate([0.0, 1.0], belt_map.frame_w.theta)
+        self._estimated: tuple[list[float], Belt] | None = None   # (offsets, belt) last built
 
     @property
     def sigma_m(self) -> FloatArray:
@@ -246,14 +248,19 @@ class BeltEdgeEstimator:
     @property
     def normal_w(self) -> FloatArray:
         """Unit vector of the map's y_B axis in W (from alpha towards beta)."""
-        return rotate([0.0, 1.0], self.belt_map.frame_w.theta)
+        return self._normal_w.copy()
 
     def estimated_belt(self) -> Belt:
         """The belt as currently estimated: frame B on the estimated alpha, estimated width."""
+        offsets = self.offset_y_m.tolist()
+        if self._estimated is not None and self._estimated[0] == offsets:   # asked every cycle
+            return self._estimated[1]
         b = self.belt_map
-        frame = b.frame_w.compose(Pose2D(0.0, float(self.offset_y_m[0]), 0.0))
-        width = max(float(self.offset_y_m[1] - self.offset_y_m[0]), 1e-6)
-        return Belt(frame, width, b.speed, b.start_m, b.end_m, b.name)
+        frame = b.frame_w.compose(Pose2D(0.0, offsets[0], 0.0))
+        width = max(offsets[1] - offsets[0], 1e-6)
+        belt = Belt(frame, width, b.speed, b.start_m, b.end_m, b.name)
+        self._estimated = (offsets, belt)
+        return belt
 
     def expected_angle_img(self, camera: CameraModel, camera_pose_w: Pose2D) -> float:
         return expected_image_angle(self.belt_map.direction_w, camera_pose_w, camera)
@@ -309,10 +316,16 @@ class BeltEdgeEstimator:
         half_diagonal = camera.field_of_view_m / math.sqrt(2.0)
         r_max = ((self.config.line_sigma_px * camera.m_per_px) ** 2
                  + (1.0 + half_diagonal ** 2) * largest_pose_variance)
-        gate = np.maximum(self.config.gate_sigmas * np.sqrt(self.variance_m2 + r_max),
-                          self.config.min_gate_m)
-        y_camera = float(self.normal_w @ (camera_pose_w.position - self.belt_map.frame_w.position))
-        return bool(np.any(np.abs(y_camera - self.offset_y_m) <= half_diagonal + 2.0 * gate))
+        origin = self.belt_map.frame_w
+        offset_w = np.array((camera_pose_w.x - origin.x, camera_pose_w.y - origin.y))
+        y_camera = float(self._normal_w.dot(offset_w))    # numpy's dot: it rounds with FMA
+        for offset, variance in zip(self.offset_y_m.tolist(), self.variance_m2.tolist(),
+                                    strict=True):         # two edges: plain floats
+            gate = max(self.config.gate_sigmas * math.sqrt(variance + r_max),
+                       self.config.min_gate_m)
+            if abs(y_camera - offset) <= half_diagonal + 2.0 * gate:
+                return True
+        return False
 
     def observe(self, pixels: np.ndarray, camera: CameraModel, camera_pose_w: Pose2D,
                 camera_pose_cov: ArrayLike | None = None,

@@ -104,6 +104,11 @@ def _process_noise(q_j: float, dt_s: float) -> np.ndarray:
     return q_j * np.array([[dt_s**3 / 3.0, dt_s**2 / 2.0], [dt_s**2 / 2.0, dt_s]])
 
 
+def _sandwich(a: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``A P A^T`` of 2 x 2 matrices (numpy's product: it rounds as BLAS does, with FMA)."""
+    return a.dot(p).dot(a.T)
+
+
 def extrapolate_speed(speed_m_s: float, accel_m_s2: float, horizon_s: float) -> float:
     """``v + a h``, but never through zero (a stopping belt stops; it does not reverse)."""
     predicted = speed_m_s + accel_m_s2 * horizon_s
@@ -115,8 +120,9 @@ class BeltSpeedEstimator:
 
     def __init__(self, config: BeltSpeedEstimatorConfig | None = None) -> None:
         self.config = config or BeltSpeedEstimatorConfig()
-        self._x = np.zeros(2)
+        self._v, self._a = 0.0, 0.0    # state x = [v, a], floats: only P needs matrix products
         self._P = np.diag([self.config.prior_sigma_m_s**2, self.config.accel_sigma_m_s2**2])
+        self._estimate: tuple[float, BeltSpeedEstimate] | None = None   # (t_s, estimate(t_s))
         self._stamp_s = -math.inf
         self._running = False
         self._violations = 0            # signed count of consecutive gate violations
@@ -133,48 +139,53 @@ class BeltSpeedEstimator:
         if dt > self.config.stale_after_s:
             self._restart(msg.speed_m_s)
         else:
-            v_before = float(self._x[0])
+            v_before = self._v
             self._predict(dt)
             self._correct(msg.speed_m_s)
             self._stop_at_zero(v_before)
         self._stamp_s = msg.stamp_s
-        self._running = self._judge_running(abs(float(self._x[0])))
+        self._running = self._judge_running(abs(self._v))
+        self._estimate = None
         self.accepted += 1
         return True
 
     def _restart(self, z_m_s: float) -> None:
         c = self.config
-        self._x = np.array([z_m_s, 0.0])
+        self._v, self._a = float(z_m_s), 0.0
         self._P = np.diag([c.meas_noise_m_s**2, c.accel_sigma_m_s2**2])
         self._violations = 0
 
     def _predict(self, dt_s: float) -> None:
-        F = _transition(dt_s)
-        v, a = float(self._x[0]), float(self._x[1])
+        v, a = self._v, self._a
         v_next = extrapolate_speed(v, a, dt_s)
-        self._x = np.array([v_next, a if v_next != 0.0 or v == 0.0 else 0.0])
-        self._P = F @ self._P @ F.T + _process_noise(self.config.jerk_psd_m2_s5, dt_s)
+        self._v, self._a = v_next, a if v_next != 0.0 or v == 0.0 else 0.0
+        self._P = (_sandwich(_transition(dt_s), self._P)
+                   + _process_noise(self.config.jerk_psd_m2_s5, dt_s))
 
     def _correct(self, z_m_s: float) -> None:
         c = self.config
         r = c.meas_noise_m_s**2
-        nu = z_m_s - self._x[0]
-        if self._change_detected(nu / math.sqrt(self._P[0, 0] + r)):
-            self._P[0, 0] += nu**2
-            self._P[1, 1] = max(self._P[1, 1], c.accel_sigma_m_s2**2)
+        nu = float(z_m_s) - self._v
+        (p_vv, p_va), (p_av, p_aa) = self._P.tolist()
+        if self._change_detected(nu / math.sqrt(p_vv + r)):
+            p_vv += nu**2
+            p_aa = max(p_aa, c.accel_sigma_m_s2**2)
             self.changes_detected += 1
-        K = self._P[:, 0] / (self._P[0, 0] + r)
-        self._x = self._x + K * nu
-        A = np.eye(2) - np.outer(K, [1.0, 0.0])
-        self._P = A @ self._P @ A.T + r * np.outer(K, K)
-        self._x[1] = float(np.clip(self._x[1], -c.max_accel_m_s2, c.max_accel_m_s2))
+        k_v, k_a = p_vv / (p_vv + r), p_av / (p_vv + r)          # K = P H^T / S
+        self._v, accel = self._v + k_v * nu, self._a + k_a * nu
+        # A = I - K H, entry by entry as numpy's eye(2) - outer(K, H) rounds them (0.0 - k_a)
+        a_matrix = np.array([[1.0 - k_v, 0.0], [0.0 - k_a, 1.0]])
+        p = np.array([[p_vv, p_va], [p_av, p_aa]])
+        self._P = _sandwich(a_matrix, p) + np.array([[r * (k_v * k_v), r * (k_v * k_a)],
+                                                     [r * (k_a * k_v), r * (k_a * k_a)]])
+        self._a = min(max(accel, -c.max_accel_m_s2), c.max_accel_m_s2)
 
     def _stop_at_zero(self, v_before_m_s: float) -> None:
         """If this step took the speed to or through zero, drop the acceleration that would carry
         it on: the data, not the prior, must show a reversal."""
-        v, a = self._x
+        v, a = self._v, self._a
         if v_before_m_s * v <= 0.0 and v * a > 0.0:
-            self._x[1] = 0.0
+            self._a = 0.0
 
     def _change_detected(self, normalised_innovation: float) -> bool:
         """Count consecutive same-sign gate violations; True (and reset) at change_count."""
@@ -195,15 +206,20 @@ class BeltSpeedEstimator:
 
     def estimate(self, t_s: float) -> BeltSpeedEstimate:
         """The belief at ``t_s``: extrapolated briefly, then held with growing uncertainty."""
+        cached = self._estimate          # asked several times per control cycle: reuse it
+        if cached is not None and cached[0] == t_s:
+            return cached[1]
         c = self.config
         if self._stamp_s == -math.inf:
             return BeltSpeedEstimate(0.0, c.prior_sigma_m_s, 0.0, -math.inf, math.inf,
                                      False, False)
         age = max(0.0, t_s - self._stamp_s)
         h = min(age, c.max_extrapolation_s)
-        v, a = float(self._x[0]), float(self._x[1])
+        v, a = self._v, self._a
         j = np.array([1.0, h])
-        variance = (float(j @ self._P @ j) + c.jerk_psd_m2_s5 * h**3 / 3.0
+        variance = (float(j.dot(self._P).dot(j)) + c.jerk_psd_m2_s5 * h**3 / 3.0
                     + c.hold_psd_m2_s3 * (age - h))
-        return BeltSpeedEstimate(extrapolate_speed(v, a, h), math.sqrt(variance), a,
-                                 self._stamp_s, age, age <= c.stale_after_s, self._running)
+        estimate = BeltSpeedEstimate(extrapolate_speed(v, a, h), math.sqrt(variance), a,
+                                     self._stamp_s, age, age <= c.stale_after_s, self._running)
+        self._estimate = (t_s, estimate)
+        return estimate
