@@ -61,6 +61,7 @@ class SwerveController:
         self.surface = surface if surface is not None else Surface()
         self._steering = make_steering_loop(config.steering)
         self._last_target = np.zeros(len(geometry.wheel_positions_m))
+        self._wheel_xy_m = geometry.wheel_xy_m          # a new array per call of the property
 
     def reset(self, wheels: WheelStates) -> None:
         self._steering.reset(wheels.steer_rad)
@@ -70,12 +71,13 @@ class SwerveController:
                                steer_rad: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(wheel velocities to roll at, surface velocity under the wheels), both in R."""
         g = self.geometry
-        nominal = wheel_velocities(twist_r, g.wheel_xy_m)
+        nominal = wheel_velocities(twist_r, self._wheel_xy_m)
         comp = self.config.compensation
-        v_surf = np.zeros_like(nominal)
         if comp.enabled:
-            v_surf = surface_velocity_at_wheels_r(self.surface, pose_w, g.wheel_xy_m, nominal,
-                                                  steer_rad, t_s, comp)
+            v_surf = surface_velocity_at_wheels_r(self.surface, pose_w, self._wheel_xy_m,
+                                                  nominal, steer_rad, t_s, comp)
+        else:
+            v_surf = np.zeros_like(nominal)
         return limit_wheel_speeds(compensate(nominal, v_surf), g.max_wheel_speed_m_s), v_surf
 
     def command(self, t_s: float, pose_w: Pose2D, twist_r: Twist2D, wheels: WheelStates,

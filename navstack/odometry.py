@@ -29,12 +29,13 @@ class RectifiedOdometry:
     def __init__(self, geometry: SwerveGeometry) -> None:
         self.geometry = geometry
         self._twist_from_wheels = TwistFromWheels(geometry)
+        self._wheel_xy_m = geometry.wheel_xy_m          # a new array per call of the property
 
     def twist_r(self, wheels: WheelStates, surface: Surface, pose_w: Pose2D,
                 t_s: float) -> Twist2D:
         rolling = wheel_velocities_from_states(wheels.steer_rad, wheels.drive_rate_rad_s,
                                                self.geometry.wheel_radius_m)
-        points_w = pose_w.transform(self.geometry.wheel_xy_m).tolist()
+        points_w = pose_w.transform(self._wheel_xy_m).tolist()
         v_surf_w = np.array(surface.velocities_at(points_w, t_s)).reshape(-1, 2)
         return self._twist_from_wheels.from_velocities(rolling + rotate(v_surf_w, -pose_w.theta))
 

@@ -169,21 +169,20 @@ class Belt:
         ``0 <= y_B(s) <= width``, ``start <= x_B(s) <= end`` and the segment itself. Plain
         floats: it runs for every tyre at every physics substep.
         """
-        origin_x, origin_y, c, s = self._frame_floats        # rotation by -theta into B
+        origin_x, origin_y, c, s, width, start, end = self._strip_floats  # -theta into B
         x, y = center_w[0] - origin_x, center_w[1] - origin_y
         dx, dy = direction_w
         x_b, y_b, dx_b, dy_b = c * x - s * y, s * x + c * y, c * dx - s * dy, s * dx + c * dy
         half = 0.5 * length_m
         # most patches lie well inside or well outside the belt: 1 or 0 without the intervals
         reach_x, reach_y = half * abs(dx_b) + 1e-9, half * abs(dy_b) + 1e-9
-        if (reach_y < y_b < self.width_m - reach_y
-                and self.start_m + reach_x < x_b < self.end_m - reach_x):
+        if reach_y < y_b < width - reach_y and start + reach_x < x_b < end - reach_x:
             return 1.0
-        if (y_b < -reach_y or y_b > self.width_m + reach_y
-                or x_b < self.start_m - reach_x or x_b > self.end_m + reach_x):
+        if (y_b < -reach_y or y_b > width + reach_y
+                or x_b < start - reach_x or x_b > end + reach_x):
             return 0.0
-        lo_y, hi_y = _solve_interval_1d(y_b, dy_b, 0.0, self.width_m)
-        lo_x, hi_x = _solve_interval_1d(x_b, dx_b, self.start_m, self.end_m)
+        lo_y, hi_y = _solve_interval_1d(y_b, dy_b, 0.0, width)
+        lo_x, hi_x = _solve_interval_1d(x_b, dx_b, start, end)
         lo = max(lo_y, lo_x, -half)
         hi = min(hi_y, hi_x, half)
         return min(max(hi - lo, 0.0), length_m) / length_m
@@ -201,10 +200,12 @@ class Belt:
         return float(self.direction_w[0]), float(self.direction_w[1])
 
     @cached_property
-    def _frame_floats(self) -> tuple[float, float, float, float]:
-        """x, y of B in W, and (cos, sin) of -theta: the rotation of ``to_belt_frame``."""
+    def _strip_floats(self) -> tuple[float, float, float, float, float, float, float]:
+        """x, y of B in W, (cos, sin) of -theta (the rotation of ``to_belt_frame``), and
+        width, start and end of the strip: what :meth:`fraction_of_segment_on` reads."""
         f = self.frame_w
-        return f.x, f.y, math.cos(-f.theta), math.sin(-f.theta)
+        return (f.x, f.y, math.cos(-f.theta), math.sin(-f.theta), self.width_m, self.start_m,
+                self.end_m)
 
     def velocity_w(self, t_s: float) -> FloatArray:
         """Velocity of the belt surface in W, m/s."""
@@ -278,12 +279,13 @@ class Surface:
         over a handful of points (four tyres, every physics substep)."""
         if length_m <= 0.0:
             return self.velocities_at(centers_w, t_s)
-        belts = self._belt_velocities(t_s)
+        belts = [(belt.fraction_of_segment_on, vx, vy) for belt, vx, vy
+                 in self._belt_velocities(t_s)]
         velocities = []
         for center, direction in zip(centers_w, directions_w, strict=True):
             vx = vy = 0.0
-            for belt, belt_vx, belt_vy in belts:
-                fraction = belt.fraction_of_segment_on(center, direction, length_m)
+            for fraction_on, belt_vx, belt_vy in belts:
+                fraction = fraction_on(center, direction, length_m)
                 vx += fraction * belt_vx
                 vy += fraction * belt_vy
             velocities.append((vx, vy))
@@ -292,15 +294,22 @@ class Surface:
     def velocities_at(self, points_w: Sequence[Sequence[float]],
                       t_s: float) -> list[tuple[float, float]]:
         """:meth:`velocity_at` of a few points in plain floats, (x, y) per point."""
-        belts = self._belt_velocities(t_s)
-        return [next(((vx, vy) for belt, vx, vy in belts if belt.contains_point(x, y)),
-                     (0.0, 0.0))
-                for x, y in points_w]
+        belts = [(belt.contains_point, vx, vy) for belt, vx, vy in self._belt_velocities(t_s)]
+        velocities = []
+        for x, y in points_w:
+            velocity = (0.0, 0.0)
+            for contains_point, vx, vy in belts:
+                if contains_point(x, y):
+                    velocity = (vx, vy)
+                    break
+            velocities.append(velocity)
+        return velocities
 
     def _belt_velocities(self, t_s: float) -> list[tuple[Belt, float, float]]:
         """Each belt with its surface velocity in W (``Belt.velocity_w``) as floats."""
         velocities = []
         for belt in self.belts:
             speed = belt.speed.speed_at(t_s)
-            velocities.append((belt, speed * belt._cos_sin[0], speed * belt._cos_sin[1]))
+            c, s = belt._cos_sin
+            velocities.append((belt, speed * c, speed * s))
         return velocities
