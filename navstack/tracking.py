@@ -137,7 +137,7 @@ def track(desired_w: Pose2D, feedforward_w: Twist2D, pose_w: Pose2D,
     if speed > c.max_speed_m_s:
         v_w *= c.max_speed_m_s / speed
     omega = feedforward_w.omega + c.heading_gain_1_s * wrap_angle(desired_w.theta - pose_w.theta)
-    omega = float(np.clip(omega, -c.max_yaw_rate_rad_s, c.max_yaw_rate_rad_s))
+    omega = float(min(max(omega, -c.max_yaw_rate_rad_s), c.max_yaw_rate_rad_s))   # np.clip
     return Twist2D(float(v_w[0]), float(v_w[1]), omega).rotated(-pose_w.theta)
 
 

@@ -20,6 +20,7 @@ corners, so their own base never blocks a beam (the simulator does not model it)
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -31,6 +32,17 @@ from navstack.geometry import FloatArray, Pose2D
 
 # Rob@Work 3: S300 front-left and back-right, in R: (x m, y m, yaw rad)
 S300_MOUNTS_R = ((0.45, 0.235, math.radians(45.0)), (-0.45, -0.235, math.radians(-135.0)))
+
+
+@functools.lru_cache(maxsize=16)
+def _beam_directions(angle_min_rad: float, angle_increment_rad: float,
+                     n_beams: int) -> FloatArray:
+    """Unit vectors (cos phi_i, sin phi_i) of the beams, shape (n_beams, 2), read-only: every
+    sweep of a scanner has the same beams."""
+    phi = angle_min_rad + angle_increment_rad * np.arange(n_beams)
+    directions = np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    directions.flags.writeable = False
+    return directions
 
 
 @dataclass(frozen=True)
@@ -73,8 +85,8 @@ class LaserScan:
 
     def points_s(self) -> FloatArray:
         """Hit points (n_beams, 2) in S, m; NaN rows for beams without a return."""
-        phi = self.angles_rad
-        return self.ranges_m[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=1)
+        return self.ranges_m[:, None] * _beam_directions(self.angle_min_rad,
+                                                         self.angle_increment_rad, self.n_beams)
 
     def points_r(self, mount: LaserMount) -> FloatArray:
         """Hit points (n_beams, 2) in R, m; NaN rows for beams without a return."""

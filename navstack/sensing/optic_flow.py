@@ -107,15 +107,19 @@ def refine_shift_px(prev: np.ndarray, following: np.ndarray, shift_px: ArrayLike
     h, w = a.shape
     gx, gy = _sobel(a, 1, 0), _sobel(a, 0, 1)
     shift = np.array(shift_px, dtype=float)
+    fixed = None        # what depends on the window only: kept while the steps do not move it
     for _ in range(iterations):
         window = (_overlap(h, shift[1]), _overlap(w, shift[0]))
-        patch = a[window]
-        if patch.size < 16:
-            break
-        scale = max(float(patch.std()), 1e-9)
-        error = _standardised(patch) - _standardised(_shifted(b, shift)[window])
-        g = np.stack([gx[window].ravel(), gy[window].ravel()]) / scale
-        delta = np.linalg.lstsq(g @ g.T, g @ error.ravel(), rcond=None)[0]
+        if fixed is None or fixed[0] != window:
+            patch = a[window]
+            if patch.size < 16:
+                break
+            scale = max(float(patch.std()), 1e-9)          # _standardised(patch), its scale once
+            g = np.stack([gx[window].ravel(), gy[window].ravel()]) / scale
+            fixed = (window, (patch - patch.mean()) / scale, g, g @ g.T)
+        _, standardised_patch, g, normal_matrix = fixed
+        error = standardised_patch - _standardised(_shifted(b, shift)[window])
+        delta = np.linalg.lstsq(normal_matrix, g @ error.ravel(), rcond=None)[0]
         shift += delta
         if np.abs(delta).max() < tolerance_px:
             break
