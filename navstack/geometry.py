@@ -41,26 +41,21 @@ def rotation(theta: float) -> FloatArray:
     return np.array([[c, -s], [s, c]])
 
 
-# Scratch matrices for the fast paths below: filled and read within one call (no threads).
 # ``v @ R(theta).T`` rounds as OpenBLAS's kernels do (with FMA), and which kernel runs depends
 # on the shape and on the memory layout of the operands, so each fast path uses the layout that
 # gives the same bits: ``R v`` for one vector, ``V R^T`` (R^T C-ordered) for N >= 2 rows
-# (``ndarray.dot``: the same BLAS call as ``@`` here, with less overhead).
-_ROTATION = np.empty((2, 2))
-_ROTATION_T = np.empty((2, 2))
-_VECTOR = np.empty(2)
-
-
+# (``ndarray.dot``: the same BLAS call as ``@`` here, with less overhead). The small arrays
+# are made per call (np.empty is cheap), so that threads never share them.
 def rotate(vectors: ArrayLike, theta: float) -> FloatArray:
     """Rotate vectors of shape (..., 2) by theta (rad)."""
     v = np.asarray(vectors, dtype=float)
     c, s = math.cos(theta), math.sin(theta)
     if v.shape == (2,):
-        matrix = _ROTATION
+        matrix = np.empty((2, 2))
         matrix[0, 0], matrix[0, 1], matrix[1, 0], matrix[1, 1] = c, -s, s, c
         return matrix.dot(v)
     if v.ndim == 2 and len(v) >= 2:
-        matrix_t = _ROTATION_T
+        matrix_t = np.empty((2, 2))
         matrix_t[0, 0], matrix_t[0, 1], matrix_t[1, 0], matrix_t[1, 1] = c, s, -s, c
         return v.dot(matrix_t)
     return v @ rotation(theta).T
@@ -69,7 +64,7 @@ def rotate(vectors: ArrayLike, theta: float) -> FloatArray:
 def rotate_xy(x: float, y: float, theta: float) -> tuple[float, float]:
     """:func:`rotate` of one vector (x, y), as floats: the same numbers, less overhead."""
     c, s = math.cos(theta), math.sin(theta)
-    matrix, vector = _ROTATION, _VECTOR
+    matrix, vector = np.empty((2, 2)), np.empty(2)
     matrix[0, 0], matrix[0, 1], matrix[1, 0], matrix[1, 1] = c, -s, s, c
     vector[0], vector[1] = x, y
     rotated_x, rotated_y = matrix.dot(vector).tolist()
