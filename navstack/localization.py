@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, Pose2D, Twist2D, rotate, wrap_scalar
+from navstack.geometry import FloatArray, Pose2D, Twist2D, rotate_xy, wrap_scalar
 from navstack.map import FeatureSet, StaticMap
 
 DOF = 4
@@ -333,9 +333,10 @@ class BeltEkf:
             return
         x, y, theta, p_b = self._x
         theta_new = theta + 0.5 * dt_s * (previous_twist.omega + twist_r.omega)
-        v_prev_w = rotate(previous_twist.linear, theta)
-        v_new_w = rotate(twist_r.linear, theta_new)
-        dp_x, dp_y = (0.5 * dt_s * (v_prev_w + v_new_w)).tolist()
+        prev_x, prev_y = rotate_xy(previous_twist.vx, previous_twist.vy, theta)
+        new_x, new_y = rotate_xy(twist_r.vx, twist_r.vy, theta_new)
+        half_dt = 0.5 * dt_s
+        dp_x, dp_y = half_dt * (prev_x + new_x), half_dt * (prev_y + new_y)
         self._x = [x + dp_x, y + dp_y, wrap_scalar(theta_new),
                    p_b + 0.5 * dt_s * (previous_belt + belt_speed_m_s)]
         # d p_k / d theta: both rotations depend on theta (theta_new = theta + const), so
