@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
 from navstack.geometry import FloatArray, Pose2D, rotate
@@ -40,18 +41,29 @@ class CompensationConfig(StrictConfig):
                                           doc="tyre contact patch length along the wheel")
 
 
-def surface_velocity_at_wheels_r(surface: Surface, pose_w: Pose2D, wheel_xy_m: FloatArray,
-                                 wheel_velocities_r: FloatArray, steer_rad: FloatArray,
+def surface_velocity_at_wheels_r(surface: Surface, pose_w: Pose2D, wheel_xy_m: ArrayLike,
+                                 wheel_velocities_r: ArrayLike, steer_rad: ArrayLike,
                                  t_s: float, config: CompensationConfig) -> FloatArray:
-    """Surface velocity (m/s, in R) under each wheel's contact patch, ``lookahead_s`` ahead."""
-    ahead_r = wheel_xy_m + wheel_velocities_r * config.lookahead_s
-    centers_w = pose_w.transform(ahead_r)
-    headings_w = (np.asarray(steer_rad, dtype=float) + pose_w.theta).tolist()
+    """Surface velocity (m/s, in R) under each wheel's contact patch, ``lookahead_s`` ahead.
+
+    Per-wheel floats (lists are taken as they are), numpy for the two rotations only."""
+    lookahead = config.lookahead_s
+    ahead_r = [(x + vx * lookahead, y + vy * lookahead) for (x, y), (vx, vy)
+               in zip(_floats(wheel_xy_m), _floats(wheel_velocities_r), strict=True)]
+    theta = pose_w.theta
+    centers_w = [(x + pose_w.x, y + pose_w.y)         # Pose2D.transform, the shift in floats
+                 for x, y in rotate(np.array(ahead_r).reshape(-1, 2), theta).tolist()]
+    headings_w = [steer + theta for steer in _floats(steer_rad)]
     patch_dirs_w = [(math.cos(h), math.sin(h)) for h in headings_w]
-    v_surf_w = surface.mean_velocities_along(centers_w.tolist(), patch_dirs_w,
+    v_surf_w = surface.mean_velocities_along(centers_w, patch_dirs_w,
                                              config.contact_patch_length_m,
-                                             t_s + config.lookahead_s)
-    return rotate(np.array(v_surf_w).reshape(-1, 2), -pose_w.theta)
+                                             t_s + lookahead)
+    return rotate(np.array(v_surf_w).reshape(-1, 2), -theta)
+
+
+def _floats(values: ArrayLike) -> list:
+    """Values as (nested) lists of floats; lists pass as they are."""
+    return values if isinstance(values, list) else np.asarray(values, dtype=float).tolist()
 
 
 def compensate(wheel_velocities_r: FloatArray, v_surf_r: FloatArray) -> FloatArray:

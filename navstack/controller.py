@@ -18,14 +18,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from navstack.compensation import CompensationConfig, compensate, surface_velocity_at_wheels_r
+from navstack.compensation import CompensationConfig, surface_velocity_at_wheels_r
 from navstack.config import StrictConfig, param
 from navstack.geometry import FloatArray, Pose2D, Twist2D
 from navstack.kinematics import (
     WheelStates,
-    limit_wheel_speeds,
-    select_setpoints,
-    wheel_velocities,
+    flip_rule,
+    limit_wheel_speeds_xy,
+    per_wheel,
+    wheel_velocities_xy,
 )
 from navstack.robot import SwerveGeometry
 from navstack.steering import SteeringConfig, make_steering_loop
@@ -52,7 +53,10 @@ class ControllerConfig(StrictConfig):
 
 
 class SwerveController:
-    """Wheel commands for a body twist, compensated for the surface under each wheel."""
+    """Wheel commands for a body twist, compensated for the surface under each wheel.
+
+    The cycle runs on per-wheel float lists (four wheels: numpy's per-call cost would exceed
+    the arithmetic), with numpy only where it rounds otherwise (the rotations, arctan2)."""
 
     def __init__(self, geometry: SwerveGeometry, config: ControllerConfig,
                  surface: Surface | None = None) -> None:
@@ -60,34 +64,46 @@ class SwerveController:
         self.config = config
         self.surface = surface if surface is not None else Surface()
         self._steering = make_steering_loop(config.steering)
-        self._last_target = np.zeros(len(geometry.wheel_positions_m))
+        self._last_target = [0.0] * len(geometry.wheel_positions_m)
         self._wheel_xy_m = geometry.wheel_xy_m          # a new array per call of the property
+        self._wheel_xy_list = self._wheel_xy_m.tolist()
 
     def reset(self, wheels: WheelStates) -> None:
         self._steering.reset(wheels.steer_rad)
-        self._last_target = np.array(wheels.steer_rad, dtype=float)
+        self._last_target = per_wheel(wheels.steer_rad, len(self._wheel_xy_list))
 
     def wheel_velocity_targets(self, t_s: float, pose_w: Pose2D, twist_r: Twist2D,
                                steer_rad: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(wheel velocities to roll at, surface velocity under the wheels), both in R."""
-        g = self.geometry
-        nominal = wheel_velocities(twist_r, self._wheel_xy_m)
+        targets, v_surf = self._targets_xy(t_s, pose_w, twist_r,
+                                           per_wheel(steer_rad, len(self._wheel_xy_list)))
+        return np.array(targets).reshape(-1, 2), v_surf
+
+    def _targets_xy(self, t_s: float, pose_w: Pose2D, twist_r: Twist2D, steer: list[float]
+                    ) -> tuple[list[tuple[float, float]], FloatArray]:
+        """:meth:`wheel_velocity_targets`, the targets as (x, y) floats per wheel."""
+        nominal = wheel_velocities_xy(twist_r, self._wheel_xy_list)
         comp = self.config.compensation
-        if comp.enabled:
-            v_surf = surface_velocity_at_wheels_r(self.surface, pose_w, self._wheel_xy_m,
-                                                  nominal, steer_rad, t_s, comp)
-        else:
-            v_surf = np.zeros_like(nominal)
-        return limit_wheel_speeds(compensate(nominal, v_surf), g.max_wheel_speed_m_s), v_surf
+        if not comp.enabled:
+            return (limit_wheel_speeds_xy(nominal, self.geometry.max_wheel_speed_m_s),
+                    np.zeros((len(nominal), 2)))
+        v_surf = surface_velocity_at_wheels_r(self.surface, pose_w, self._wheel_xy_list,
+                                              nominal, steer, t_s, comp)
+        rolling = [(x - sx, y - sy)                     # Algorithm 1 (compensate), per wheel
+                   for (x, y), (sx, sy) in zip(nominal, v_surf.tolist(), strict=True)]
+        return limit_wheel_speeds_xy(rolling, self.geometry.max_wheel_speed_m_s), v_surf
 
     def command(self, t_s: float, pose_w: Pose2D, twist_r: Twist2D, wheels: WheelStates,
                 dt_s: float) -> WheelCommands:
         g = self.geometry
-        targets, v_surf = self.wheel_velocity_targets(t_s, pose_w, twist_r, wheels.steer_rad)
-        setpoints = select_setpoints(targets, wheels.steer_rad, self._last_target,
-                                     g.wheel_radius_m, self.config.min_wheel_speed_m_s)
-        self._last_target = setpoints.steer_rad
-        steer_rate = self._steering.rate_command(setpoints.steer_rad, wheels.steer_rad, dt_s)
-        steer_rate = np.minimum(np.maximum(steer_rate, -g.max_steer_rate_rad_s),   # np.clip
-                                g.max_steer_rate_rad_s)
-        return WheelCommands(steer_rate, setpoints.drive_rate_rad_s, setpoints.steer_rad, v_surf)
+        steer = per_wheel(wheels.steer_rad, len(self._wheel_xy_list))
+        targets, v_surf = self._targets_xy(t_s, pose_w, twist_r, steer)
+        steer_target, drive_rate = flip_rule(np.array(targets).reshape(-1, 2), steer,
+                                             self._last_target, g.wheel_radius_m,
+                                             self.config.min_wheel_speed_m_s)
+        self._last_target = steer_target
+        limit = g.max_steer_rate_rad_s
+        steer_rate = [min(max(rate, -limit), limit)     # np.clip's floats
+                      for rate in self._steering.rate_command_list(steer_target, steer, dt_s)]
+        return WheelCommands(np.array(steer_rate), np.array(drive_rate), np.array(steer_target),
+                             v_surf)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from navstack.geometry import FloatArray, Twist2D, wrap_scalar
+from navstack.geometry import FloatArray, Twist2D
 from navstack.robot import SwerveGeometry
 
 FLIP_WEIGHT_CURRENT = 0.6
@@ -50,9 +50,15 @@ class WheelStates:
 
 def wheel_velocities(twist_r: Twist2D, wheel_xy_m: ArrayLike) -> FloatArray:
     """Eq. 1: velocity (m/s, in R) of each wheel's steering axis, shape (N, 2)."""
+    xy = np.asarray(wheel_xy_m, dtype=float).tolist()
+    return np.array(wheel_velocities_xy(twist_r, xy)).reshape(-1, 2)
+
+
+def wheel_velocities_xy(twist_r: Twist2D, wheel_xy_m: list[list[float]]
+                        ) -> list[tuple[float, float]]:
+    """:func:`wheel_velocities` as floats, wheel positions given as [x, y] floats (per cycle)."""
     vx, vy, omega = twist_r.vx, twist_r.vy, twist_r.omega
-    return np.array([(vx - omega * y, vy + omega * x)
-                     for x, y in np.asarray(wheel_xy_m, dtype=float).tolist()]).reshape(-1, 2)
+    return [(vx - omega * y, vy + omega * x) for x, y in wheel_xy_m]
 
 
 def limit_wheel_speeds(wheel_velocities_r: ArrayLike, max_speed_m_s: float) -> FloatArray:
@@ -61,8 +67,23 @@ def limit_wheel_speeds(wheel_velocities_r: ArrayLike, max_speed_m_s: float) -> F
     One common factor keeps the direction of the body motion: slower, not a different path.
     """
     v = np.asarray(wheel_velocities_r, dtype=float)
-    fastest = max([0.0] + [math.sqrt(x * x + y * y) for x, y in v.tolist()])
-    return v if fastest <= max_speed_m_s else v * (max_speed_m_s / fastest)
+    factor = _speed_factor(v.reshape(-1, 2).tolist(), max_speed_m_s)
+    return v if factor is None else v * factor
+
+
+def limit_wheel_speeds_xy(wheel_velocities_r: list[tuple[float, float]],
+                          max_speed_m_s: float) -> list[tuple[float, float]]:
+    """:func:`limit_wheel_speeds` of (x, y) floats per wheel: the same floats."""
+    factor = _speed_factor(wheel_velocities_r, max_speed_m_s)
+    if factor is None:
+        return wheel_velocities_r
+    return [(x * factor, y * factor) for x, y in wheel_velocities_r]
+
+
+def _speed_factor(velocities: list, max_speed_m_s: float) -> float | None:
+    """The common factor that brings the fastest wheel to the limit (None: none is over it)."""
+    fastest = max([0.0] + [math.sqrt(x * x + y * y) for x, y in velocities])
+    return None if fastest <= max_speed_m_s else max_speed_m_s / fastest
 
 
 def select_setpoints(wheel_velocities_r: ArrayLike, current_steer_rad: ArrayLike,
@@ -75,9 +96,20 @@ def select_setpoints(wheel_velocities_r: ArrayLike, current_steer_rad: ArrayLike
     noise at standstill, must not make the wheels steer to and fro.
     """
     v = np.asarray(wheel_velocities_r, dtype=float).reshape(-1, 2)
+    wheels = len(v)
+    steer, rate = flip_rule(v, per_wheel(current_steer_rad, wheels),
+                            per_wheel(last_target_rad, wheels), wheel_radius_m, min_speed_m_s)
+    return WheelSetpoints(np.array(steer), np.array(rate))
+
+
+def flip_rule(wheel_velocities_r: FloatArray, current_rad: list[float], last_rad: list[float],
+              wheel_radius_m: float, min_speed_m_s: float) -> tuple[list[float], list[float]]:
+    """:func:`select_setpoints` on velocities (N, 2) and angles as float lists: (steering
+    angles, drive rates) as float lists, for the controller's cycle."""
+    v = wheel_velocities_r
     phi = np.arctan2(v[:, 1], v[:, 0]).tolist()      # numpy's arctan2: it rounds unlike math's
-    current_rad, last_rad = (per_wheel(a, len(phi)) for a in (current_steer_rad, last_target_rad))
-    steer, rate = [], []
+    pi, tau = math.pi, 2.0 * math.pi                # wrap_scalar(a) is pi - (pi - a) % tau,
+    steer, rate = [], []                            # written out in this per-wheel loop
     for (vx, vy), phi_i, current, last in zip(v.tolist(), phi, current_rad, last_rad,
                                               strict=True):
         speed = math.sqrt(vx * vx + vy * vy)
@@ -86,17 +118,17 @@ def select_setpoints(wheel_velocities_r: ArrayLike, current_steer_rad: ArrayLike
             rate.append((vx * math.cos(last) + vy * math.sin(last)) / wheel_radius_m)
             continue
         best = None                                     # (cost, angle, sign), first one on ties
-        for angle, sign in ((phi_i, 1.0), (wrap_scalar(phi_i + math.pi), -1.0)):
-            turn = abs(wrap_scalar(angle - current))
-            if turn <= 0.5 * math.pi + 1e-9:
+        for angle, sign in ((phi_i, 1.0), (pi - (pi - (phi_i + pi)) % tau, -1.0)):
+            turn = abs(pi - (pi - (angle - current)) % tau)
+            if turn <= 0.5 * pi + 1e-9:
                 cost = (FLIP_WEIGHT_CURRENT * turn
-                        + FLIP_WEIGHT_LAST_TARGET * abs(wrap_scalar(angle - last)))
+                        + FLIP_WEIGHT_LAST_TARGET * abs(pi - (pi - (angle - last)) % tau))
                 if best is None or cost < best[0]:
                     best = (cost, angle, sign)
         _, angle, sign = best if best is not None else (0.0, phi_i, 1.0)
         steer.append(angle)
         rate.append(sign * speed / wheel_radius_m)
-    return WheelSetpoints(np.array(steer), np.array(rate))
+    return steer, rate
 
 
 def per_wheel(values: ArrayLike, wheels: int) -> list[float]:
@@ -136,3 +168,8 @@ class TwistFromWheels:
         """Body twist in R from the four wheels' contact-point velocities (m/s, in R)."""
         vx, vy, omega = self._pinv @ np.asarray(wheel_velocities_r, dtype=float).reshape(-1)
         return Twist2D(float(vx), float(vy), float(omega))
+
+    def from_stacked(self, velocities_r: list[float]) -> Twist2D:
+        """:meth:`from_velocities` of [v_1x, v_1y, ..., v_Nx, v_Ny] floats: the same twist."""
+        vx, vy, omega = (self._pinv @ np.array(velocities_r)).tolist()
+        return Twist2D(vx, vy, omega)

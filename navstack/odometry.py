@@ -15,10 +15,12 @@ per wheel, at each contact point, before the least-squares inverse of Eq. 1::
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle
-from navstack.kinematics import TwistFromWheels, WheelStates, wheel_velocities_from_states
+from navstack.kinematics import TwistFromWheels, WheelStates
 from navstack.robot import SwerveGeometry
 from navstack.surface import Surface
 
@@ -33,11 +35,18 @@ class RectifiedOdometry:
 
     def twist_r(self, wheels: WheelStates, surface: Surface, pose_w: Pose2D,
                 t_s: float) -> Twist2D:
-        rolling = wheel_velocities_from_states(wheels.steer_rad, wheels.drive_rate_rad_s,
-                                               self.geometry.wheel_radius_m)
         points_w = pose_w.transform(self._wheel_xy_m).tolist()
         v_surf_w = np.array(surface.velocities_at(points_w, t_s)).reshape(-1, 2)
-        return self._twist_from_wheels.from_velocities(rolling + rotate(v_surf_w, -pose_w.theta))
+        v_surf_r = rotate(v_surf_w, -pose_w.theta).tolist()
+        radius = self.geometry.wheel_radius_m
+        stacked = []        # Eq. 4 per wheel in floats: v_i = rolling + surface, x and y
+        for psi, rate, (surf_x, surf_y) in zip(np.asarray(wheels.steer_rad, float).tolist(),
+                                               np.asarray(wheels.drive_rate_rad_s,
+                                                          float).tolist(),
+                                               v_surf_r, strict=True):
+            speed = rate * radius
+            stacked += (speed * math.cos(psi) + surf_x, speed * math.sin(psi) + surf_y)
+        return self._twist_from_wheels.from_stacked(stacked)
 
 
 def integrate_twist(pose_w: Pose2D, twist_r: Twist2D, dt_s: float) -> Pose2D:

@@ -17,6 +17,7 @@ whose ramp lag is about 1 / kp. Both are registered by name for configs: ``steer
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
@@ -24,7 +25,7 @@ from typing import Protocol
 import numpy as np
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, wrap_angle
+from navstack.geometry import FloatArray, wrap_scalar
 
 
 class SteeringLoop(Protocol):
@@ -40,6 +41,11 @@ class SteeringLoop(Protocol):
     def rate_command(self, target_rad: FloatArray, measured_rad: FloatArray,
                      dt_s: float) -> FloatArray: ...
 
+    def rate_command_list(self, target_rad: list[float], measured_rad: list[float],
+                          dt_s: float) -> list[float]:
+        """:meth:`rate_command` on float lists, one per wheel: the same floats."""
+        ...
+
 
 @dataclass(frozen=True)
 class SpringDamperConfig(StrictConfig):
@@ -53,22 +59,30 @@ class SpringDamperSteering:
 
     def __init__(self, config: SpringDamperConfig, wheels: int = 4) -> None:
         self.config = config
-        self._rate = np.zeros(wheels)
+        self._rate = [0.0] * wheels
 
     @property
     def ramp_lag_s(self) -> float:
         return self.config.damping / self.config.spring
 
     def reset(self, steer_rad: FloatArray) -> None:
-        self._rate = np.zeros_like(np.asarray(steer_rad, dtype=float))
+        self._rate = [0.0] * np.asarray(steer_rad, dtype=float).size
 
     def rate_command(self, target_rad: FloatArray, measured_rad: FloatArray,
                      dt_s: float) -> FloatArray:
+        target, measured = _per_wheel(target_rad, measured_rad)
+        return np.array(self.rate_command_list(target, measured, dt_s))
+
+    def rate_command_list(self, target_rad: list[float], measured_rad: list[float],
+                          dt_s: float) -> list[float]:
         c = self.config
-        error = wrap_angle(np.asarray(target_rad) - np.asarray(measured_rad))
-        accel = (c.spring * error - c.damping * self._rate) / c.virtual_mass
-        self._rate = self._rate + accel * dt_s
-        return self._rate.copy()
+        rates = []
+        for target, measured, rate in zip(target_rad, measured_rad, self._rate, strict=True):
+            accel = (c.spring * wrap_scalar(target - measured) - c.damping * rate) \
+                / c.virtual_mass
+            rates.append(rate + accel * dt_s)
+        self._rate = rates
+        return list(rates)
 
 
 @dataclass(frozen=True)
@@ -82,7 +96,7 @@ class PDSteering:
 
     def __init__(self, config: PDConfig, wheels: int = 4) -> None:
         self.config = config
-        self._last_error: FloatArray | None = None
+        self._last_error: list[float] | None = None
 
     @property
     def ramp_lag_s(self) -> float:
@@ -93,11 +107,29 @@ class PDSteering:
 
     def rate_command(self, target_rad: FloatArray, measured_rad: FloatArray,
                      dt_s: float) -> FloatArray:
-        error = wrap_angle(np.asarray(target_rad) - np.asarray(measured_rad))
-        d_error = np.zeros_like(error) if self._last_error is None else (
-            wrap_angle(error - self._last_error) / dt_s)
+        target, measured = _per_wheel(target_rad, measured_rad)
+        return np.array(self.rate_command_list(target, measured, dt_s))
+
+    def rate_command_list(self, target_rad: list[float], measured_rad: list[float],
+                          dt_s: float) -> list[float]:
+        kp, kd = self.config.kp, self.config.kd
+        pi, tau = math.pi, 2.0 * math.pi                # wrap_scalar(a): pi - (pi - a) % tau
+        error = [pi - (pi - (target - measured)) % tau
+                 for target, measured in zip(target_rad, measured_rad, strict=True)]
+        if self._last_error is None:
+            d_error = [0.0] * len(error)
+        else:
+            d_error = [(pi - (pi - (e - last)) % tau) / dt_s
+                       for e, last in zip(error, self._last_error, strict=True)]
         self._last_error = error
-        return self.config.kp * error + self.config.kd * d_error
+        return [kp * e + kd * d for e, d in zip(error, d_error, strict=True)]
+
+
+def _per_wheel(target_rad: FloatArray, measured_rad: FloatArray) -> tuple[list, list]:
+    """Target and measured angles broadcast to one float list each, one per wheel."""
+    target, measured = np.broadcast_arrays(np.asarray(target_rad, dtype=float),
+                                           np.asarray(measured_rad, dtype=float))
+    return target.reshape(-1).tolist(), measured.reshape(-1).tolist()
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,141 @@
+"""The controller's float-list fast paths against their former numpy formulas, bit for bit."""
+
+import math
+
+import numpy as np
+
+from navstack.compensation import CompensationConfig, surface_velocity_at_wheels_r
+from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle, wrap_scalar
+from navstack.kinematics import (
+    FLIP_WEIGHT_CURRENT,
+    FLIP_WEIGHT_LAST_TARGET,
+    TwistFromWheels,
+    WheelStates,
+    limit_wheel_speeds,
+    select_setpoints,
+    wheel_velocities,
+    wheel_velocities_from_states,
+)
+from navstack.odometry import RectifiedOdometry
+from navstack.robot import ROB_AT_WORK_3
+from navstack.steering import PDConfig, PDSteering, SpringDamperConfig, SpringDamperSteering
+from navstack.surface import Belt, SpeedSchedule, Surface
+
+G = ROB_AT_WORK_3
+
+
+def _former_select_setpoints(v, current, last, radius, min_speed):
+    """select_setpoints as it was: numpy arctan2, wrap_scalar per candidate."""
+    v = np.asarray(v, dtype=float).reshape(-1, 2)
+    phi = np.arctan2(v[:, 1], v[:, 0]).tolist()
+    steer, rate = [], []
+    for (vx, vy), phi_i, cur, lst in zip(v.tolist(), phi, current, last, strict=True):
+        speed = math.sqrt(vx * vx + vy * vy)
+        if speed < min_speed:
+            steer.append(lst)
+            rate.append((vx * math.cos(lst) + vy * math.sin(lst)) / radius)
+            continue
+        best = None
+        for angle, sign in ((phi_i, 1.0), (wrap_scalar(phi_i + math.pi), -1.0)):
+            turn = abs(wrap_scalar(angle - cur))
+            if turn <= 0.5 * math.pi + 1e-9:
+                cost = (FLIP_WEIGHT_CURRENT * turn
+                        + FLIP_WEIGHT_LAST_TARGET * abs(wrap_scalar(angle - lst)))
+                if best is None or cost < best[0]:
+                    best = (cost, angle, sign)
+        _, angle, sign = best if best is not None else (0.0, phi_i, 1.0)
+        steer.append(angle)
+        rate.append(sign * speed / radius)
+    return np.array(steer), np.array(rate)
+
+
+def _same(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and bool(np.all((a == b) | (np.isnan(a) & np.isnan(b))))
+
+
+def test_flip_rule_equals_the_former_select_setpoints():
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        v = rng.normal(0.0, 0.5, (4, 2)) * rng.choice([1e-3, 1.0], (4, 1))
+        current, last = rng.uniform(-7.0, 7.0, 4), rng.uniform(-4.0, 4.0, 4)
+        sp = select_setpoints(v, current, last, 0.08, 0.01)
+        steer, rate = _former_select_setpoints(v, current.tolist(), last.tolist(), 0.08, 0.01)
+        assert _same(sp.steer_rad, steer) and _same(sp.drive_rate_rad_s, rate)
+
+
+def test_limit_wheel_speeds_equals_the_former_formula():
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        v = rng.normal(0.0, 1.0, (4, 2))
+        fastest = max([0.0] + [math.sqrt(x * x + y * y) for x, y in v.tolist()])
+        former = v if fastest <= 0.9 else v * (0.9 / fastest)
+        assert _same(limit_wheel_speeds(v, 0.9), former)
+
+
+def test_pd_steering_equals_the_former_numpy_loop():
+    rng = np.random.default_rng(5)
+    loop = PDSteering(PDConfig(kp=25.0, kd=0.3))
+    last = None
+    for _ in range(300):
+        target, measured = rng.uniform(-9.0, 9.0, 4), rng.uniform(-4.0, 4.0, 4)
+        error = wrap_angle(target - measured)
+        d_error = np.zeros_like(error) if last is None else wrap_angle(error - last) / 0.04
+        last = error
+        assert _same(loop.rate_command(target, measured, 0.04), 25.0 * error + 0.3 * d_error)
+
+
+def test_spring_damper_equals_the_former_numpy_loop():
+    rng = np.random.default_rng(6)
+    c = SpringDamperConfig()
+    loop, rate = SpringDamperSteering(c), np.zeros(4)
+    for _ in range(300):
+        target, measured = rng.uniform(-9.0, 9.0, 4), rng.uniform(-4.0, 4.0, 4)
+        error = wrap_angle(target - measured)
+        rate = rate + (c.spring * error - c.damping * rate) / c.virtual_mass * 0.01
+        assert _same(loop.rate_command(target, measured, 0.01), rate)
+
+
+def _edge_surface() -> Surface:
+    return Surface((Belt(Pose2D(-5.0, -1.5, 0.3), width_m=2.0,   # edge near (0, 0)
+                         speed=SpeedSchedule.constant(0.1)),))
+
+
+def test_surface_velocity_at_wheels_equals_the_former_array_formula():
+    rng = np.random.default_rng(7)
+    surface, config = _edge_surface(), CompensationConfig()
+    xy = G.wheel_xy_m
+    for _ in range(200):
+        pose = Pose2D(*rng.uniform([-1.0, -1.0, -4.0], [1.0, 1.0, 4.0]))
+        velocities, steer = rng.normal(0.0, 0.5, (4, 2)), rng.uniform(-3.0, 3.0, 4)
+        centers_w = pose.transform(xy + velocities * config.lookahead_s)
+        dirs = [(math.cos(h), math.sin(h)) for h in (steer + pose.theta).tolist()]
+        v_w = surface.mean_velocities_along(centers_w.tolist(), dirs,
+                                            config.contact_patch_length_m,
+                                            1.0 + config.lookahead_s)
+        former = rotate(np.array(v_w).reshape(-1, 2), -pose.theta)
+        assert _same(surface_velocity_at_wheels_r(surface, pose, xy, velocities, steer, 1.0,
+                                                  config), former)
+
+
+def test_rectified_twist_equals_the_former_array_formula():
+    rng = np.random.default_rng(8)
+    surface, odometry, inverse = _edge_surface(), RectifiedOdometry(G), TwistFromWheels(G)
+    for _ in range(200):
+        pose = Pose2D(*rng.uniform([-1.0, -1.0, -4.0], [1.0, 1.0, 4.0]))
+        steer, rates = rng.uniform(-3.0, 3.0, 4), rng.normal(0.0, 5.0, 4)
+        rolling = wheel_velocities_from_states(steer, rates, G.wheel_radius_m)
+        v_w = np.array(surface.velocities_at(pose.transform(G.wheel_xy_m).tolist(), 2.0))
+        former = inverse.from_velocities(rolling + rotate(v_w.reshape(-1, 2), -pose.theta))
+        twist = odometry.twist_r(WheelStates(steer, rates), surface, pose, 2.0)
+        assert (twist.vx, twist.vy, twist.omega) == (former.vx, former.vy, former.omega)
+
+
+def test_wheel_velocities_equal_eq1_in_numpy():
+    rng = np.random.default_rng(9)
+    xy = G.wheel_xy_m
+    for _ in range(100):
+        twist = Twist2D(*rng.normal(0.0, 1.0, 3))
+        former = np.column_stack((twist.vx - twist.omega * xy[:, 1],
+                                  twist.vy + twist.omega * xy[:, 0]))
+        assert _same(wheel_velocities(twist, xy), former)
