@@ -46,7 +46,7 @@ from navstack.errors import PlanningError
 from navstack.geometry import FloatArray, Pose2D, Twist2D, wrap_scalar
 from navstack.map import CarLine
 from navstack.planning.navigator import FloorDisplacement, Navigator, Obstacles
-from navstack.tracking import TrackerConfig, track
+from navstack.tracking import TrackerConfig, norm_xy, track
 
 PHASES = ("wait", "to_a", "task_a", "to_b", "task_b", "to_start")
 NAVIGATING = ("to_a", "to_b", "to_start")
@@ -211,8 +211,8 @@ class Executive:
             work += c.task_b_duration_s
         travel = 0.0
         if include_travel:
-            distance = float(np.linalg.norm(self.goal_w(obs.p_b_m, "to_a").position
-                                            - obs.pose_w.position))
+            goal = self.goal_w(obs.p_b_m, "to_a")
+            distance = norm_xy(goal.x - obs.pose_w.x, goal.y - obs.pose_w.y)
             travel = distance / c.planning_speed_m_s
         if obs.belt_speed_m_s <= 1e-3:
             return x_car_b_m <= c.station_exit_x_b_m
@@ -260,7 +260,7 @@ class Executive:
     def _navigate(self, obs: Observation) -> Twist2D:
         goal = self.goal_w(obs.p_b_m)
         u = self.goal_velocity_w(obs)
-        error = float(np.linalg.norm(goal.position - obs.pose_w.position))
+        error = norm_xy(goal.x - obs.pose_w.x, goal.y - obs.pose_w.y)
         if error <= self.config.settle_radius_m:
             if error <= self.config.goal_tolerance_m and self._heading_ok(obs, goal):
                 self._arrived(obs)

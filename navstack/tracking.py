@@ -130,15 +130,27 @@ class PoseTracker:
 
 def track(desired_w: Pose2D, feedforward_w: Twist2D, pose_w: Pose2D,
           config: TrackerConfig) -> Twist2D:
-    """The tracking law above: body twist in R that takes ``pose_w`` to ``desired_w``."""
+    """The tracking law above: body twist in R that takes ``pose_w`` to ``desired_w``.
+
+    In floats (numpy's elementwise operations round alike), the speed by :func:`norm_xy`."""
     c = config
-    v_w = feedforward_w.linear + c.position_gain_1_s * (desired_w.position - pose_w.position)
-    speed = float(np.linalg.norm(v_w))
+    vx = feedforward_w.vx + c.position_gain_1_s * (desired_w.x - pose_w.x)
+    vy = feedforward_w.vy + c.position_gain_1_s * (desired_w.y - pose_w.y)
+    speed = norm_xy(vx, vy)
     if speed > c.max_speed_m_s:
-        v_w *= c.max_speed_m_s / speed
+        scale = c.max_speed_m_s / speed
+        vx, vy = vx * scale, vy * scale
     omega = feedforward_w.omega + c.heading_gain_1_s * wrap_angle(desired_w.theta - pose_w.theta)
     omega = float(min(max(omega, -c.max_yaw_rate_rad_s), c.max_yaw_rate_rad_s))   # np.clip
-    return Twist2D(float(v_w[0]), float(v_w[1]), omega).rotated(-pose_w.theta)
+    return Twist2D(float(vx), float(vy), omega).rotated(-pose_w.theta)
+
+
+def norm_xy(x: float, y: float) -> float:
+    """``np.linalg.norm`` of the vector (x, y): the same float. numpy squares it with a BLAS
+    dot (fused multiply-add), so the dot stays in numpy; sqrt rounds alike everywhere."""
+    vector = np.empty(2)
+    vector[0], vector[1] = x, y
+    return math.sqrt(vector.dot(vector))
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ from navstack.map import StaticMap
 from navstack.planning.costmap import Costmap
 from navstack.planning.navigator import Navigator, NavigatorConfig, Obstacles
 from navstack.surface import SpeedChange, SpeedSchedule
+from navstack.tracking import norm_xy
 
 RESTART_GAP_S = 4.0    # s, a stop's ramps (0.5 s down, 3 s up) and a margin
 OUTLINE_SLACK_M = 1e-6  # m, margin of the plain-float car prune, far above its round-off
@@ -314,7 +315,8 @@ class FactoryRun:
         deviation = math.nan
         if executive.phase in ("task_a", "task_b"):
             goal = executive.goal_w(true_p_b_m)
-            deviation = float(np.linalg.norm(goal.position - self.loop.world.pose_w.position))
+            pose = self.loop.world.pose_w
+            deviation = norm_xy(goal.x - pose.x, goal.y - pose.y)
         log.goal_deviation_m.append(deviation)
         log.true_p_b_m.append(true_p_b_m)
 

@@ -241,9 +241,19 @@ def footprint_dilation(occupied: np.ndarray, footprint_r: ArrayLike, heading_rad
     the occupied set dilated by the footprint (a Minkowski sum on the grid)."""
     corners = tuple(map(tuple, np.asarray(footprint_r, float).tolist()))
     inside = footprint_cells(corners, float(heading_rad), float(cell_m))
-    if inside.all():      # an axis-aligned rectangle: a separable maximum filter is exact
-        return ndimage.maximum_filter(occupied, size=inside.shape, mode="constant", cval=False)
+    if inside.all() and occupied.size:   # an axis-aligned rectangle: a maximum filter
+        return rectangle_dilation(occupied, inside.shape)
     return ndimage.binary_dilation(occupied, structure=inside)
+
+
+def rectangle_dilation(occupied: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``ndimage.maximum_filter(occupied, size=size, mode="constant", cval=False)`` of a
+    boolean grid, by OpenCV's dilation with a rectangle (~6x faster): the same cells, as both
+    centre the window at ``size // 2`` and pad with False."""
+    grid = np.ascontiguousarray(occupied, dtype=bool).view(np.uint8)
+    dilated = cv2.dilate(grid, np.ones(size, np.uint8), borderType=cv2.BORDER_CONSTANT,
+                         borderValue=0)
+    return dilated.view(bool)
 
 
 @functools.lru_cache(maxsize=64)

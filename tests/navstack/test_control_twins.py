@@ -20,6 +20,7 @@ from navstack.odometry import RectifiedOdometry
 from navstack.robot import ROB_AT_WORK_3
 from navstack.steering import PDConfig, PDSteering, SpringDamperConfig, SpringDamperSteering
 from navstack.surface import Belt, SpeedSchedule, Surface
+from navstack.tracking import TrackerConfig, norm_xy, track
 
 G = ROB_AT_WORK_3
 
@@ -139,3 +140,31 @@ def test_wheel_velocities_equal_eq1_in_numpy():
         former = np.column_stack((twist.vx - twist.omega * xy[:, 1],
                                   twist.vy + twist.omega * xy[:, 0]))
         assert _same(wheel_velocities(twist, xy), former)
+
+
+def test_norm_xy_equals_numpys_norm():
+    rng = np.random.default_rng(10)
+    for x, y in (rng.normal(0.0, 1.0, (20000, 2)) * rng.choice([1e-3, 1.0, 1e3], (20000, 1))
+                 ).tolist():
+        assert norm_xy(x, y) == float(np.linalg.norm(np.array([x, y])))
+
+
+def _former_track(desired_w, feedforward_w, pose_w, c):
+    v_w = feedforward_w.linear + c.position_gain_1_s * (desired_w.position - pose_w.position)
+    speed = float(np.linalg.norm(v_w))
+    if speed > c.max_speed_m_s:
+        v_w *= c.max_speed_m_s / speed
+    omega = feedforward_w.omega + c.heading_gain_1_s * wrap_angle(desired_w.theta - pose_w.theta)
+    omega = float(min(max(omega, -c.max_yaw_rate_rad_s), c.max_yaw_rate_rad_s))
+    return Twist2D(float(v_w[0]), float(v_w[1]), omega).rotated(-pose_w.theta)
+
+
+def test_track_equals_the_former_array_formula():
+    rng = np.random.default_rng(11)
+    config = TrackerConfig()
+    for _ in range(2000):
+        desired, pose = (Pose2D(*rng.uniform([-2.0, -2.0, -4.0], [2.0, 2.0, 4.0]))
+                         for _ in range(2))
+        feedforward = Twist2D(*rng.normal(0.0, 0.3, 3))
+        assert track(desired, feedforward, pose, config) == _former_track(desired, feedforward,
+                                                                           pose, config)

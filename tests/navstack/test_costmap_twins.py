@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from navstack.planning.costmap import Costmap, CostmapConfig, footprint_cells, footprint_dilation
+from navstack.planning.costmap import (
+    Costmap,
+    CostmapConfig,
+    footprint_cells,
+    footprint_dilation,
+    rectangle_dilation,
+)
 from navstack.planning.navigator import (
     Navigator,
     NavigatorConfig,
@@ -160,3 +166,13 @@ def test_a_polygon_with_nan_is_refused_not_skipped():
     square = np.array([[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [math.nan, 1.0]]])
     with pytest.raises(ValueError, match="polygons_m: expected finite corners"):
         _costmap().mark_polygons(square)
+
+
+def test_rectangle_dilation_equals_scipys_maximum_filter():
+    rng = np.random.default_rng(21)
+    for _ in range(200):
+        size = tuple(int(n) for n in rng.integers(1, 30, 2))
+        occupied = rng.random(tuple(rng.integers(1, 130, 2))) < rng.choice([0.001, 0.01, 0.1])
+        former = ndimage.maximum_filter(occupied, size=size, mode="constant", cval=False)
+        dilated = rectangle_dilation(occupied, size)
+        assert dilated.dtype == bool and np.array_equal(dilated, former)
