@@ -235,16 +235,17 @@ class FactoryRun:
     def _commander(self, t_s: float, estimate: Pose2D) -> Twist2D:
         world = self.loop.world
         true_p_b = self.layout.belt.speed.distance_at(t_s)
-        footprint = world.footprint_w()
+        pose = world.pose_w                 # the world does not move within the cycle
+        footprint = pose.transform(self._footprint_r)       # world.footprint_w()
         if self.worker is not None:
             floor = self.loop.surface.velocities_at([self.worker.position_w.tolist()], t_s)[0]
             self.worker.step(t_s - self._last_t_s, true_p_b, footprint, floor)
         self._last_t_s = t_s
         if t_s + 1e-9 >= self._next_check_s:
             self._next_check_s += 1.0 / self.factory.check_rate_hz
-            self._check_safety(t_s, world.pose_w, footprint, true_p_b)
+            self._check_safety(t_s, pose, footprint, true_p_b)
         twist_r = self.executive.step(self._observation(t_s, estimate))
-        self._record(t_s, estimate, twist_r, true_p_b)
+        self._record(t_s, estimate, twist_r, true_p_b, pose)
         return twist_r
 
     def _observation(self, t_s: float, estimate: Pose2D) -> Observation:
@@ -301,7 +302,9 @@ class FactoryRun:
         log.worker_xy_w.append(tuple(self.worker.position_w) if self.worker else (math.nan,) * 2)
         log.contact.append(hit)
 
-    def _record(self, t_s: float, estimate: Pose2D, twist_r: Twist2D, true_p_b_m: float) -> None:
+    def _record(self, t_s: float, estimate: Pose2D, twist_r: Twist2D, true_p_b_m: float,
+                pose_w: Pose2D) -> None:
+        """Log the cycle; ``pose_w`` is the true pose."""
         executive, log = self.executive, self.log
         log.t_s.append(t_s)
         log.wall_s.append(time.perf_counter())
@@ -315,8 +318,7 @@ class FactoryRun:
         deviation = math.nan
         if executive.phase in ("task_a", "task_b"):
             goal = executive.goal_w(true_p_b_m)
-            pose = self.loop.world.pose_w
-            deviation = norm_xy(goal.x - pose.x, goal.y - pose.y)
+            deviation = norm_xy(goal.x - pose_w.x, goal.y - pose_w.y)
         log.goal_deviation_m.append(deviation)
         log.true_p_b_m.append(true_p_b_m)
 
