@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from navstack.geometry import FloatArray, Twist2D
+from navstack.geometry import FloatArray, Twist2D, wrap_scalar
 from navstack.robot import SwerveGeometry
 
 FLIP_WEIGHT_CURRENT = 0.6
@@ -108,8 +108,7 @@ def flip_rule(wheel_velocities_r: FloatArray, current_rad: list[float], last_rad
     angles, drive rates) as float lists, for the controller's cycle."""
     v = wheel_velocities_r
     phi = np.arctan2(v[:, 1], v[:, 0]).tolist()      # numpy's arctan2: it rounds unlike math's
-    pi, tau = math.pi, 2.0 * math.pi                # wrap_scalar(a) is pi - (pi - a) % tau,
-    steer, rate = [], []                            # written out in this per-wheel loop
+    steer, rate = [], []
     for (vx, vy), phi_i, current, last in zip(v.tolist(), phi, current_rad, last_rad,
                                               strict=True):
         speed = math.sqrt(vx * vx + vy * vy)
@@ -118,11 +117,11 @@ def flip_rule(wheel_velocities_r: FloatArray, current_rad: list[float], last_rad
             rate.append((vx * math.cos(last) + vy * math.sin(last)) / wheel_radius_m)
             continue
         best = None                                     # (cost, angle, sign), first one on ties
-        for angle, sign in ((phi_i, 1.0), (pi - (pi - (phi_i + pi)) % tau, -1.0)):
-            turn = abs(pi - (pi - (angle - current)) % tau)
-            if turn <= 0.5 * pi + 1e-9:
+        for angle, sign in ((phi_i, 1.0), (wrap_scalar(phi_i + math.pi), -1.0)):
+            turn = abs(wrap_scalar(angle - current))
+            if turn <= 0.5 * math.pi + 1e-9:
                 cost = (FLIP_WEIGHT_CURRENT * turn
-                        + FLIP_WEIGHT_LAST_TARGET * abs(pi - (pi - (angle - last)) % tau))
+                        + FLIP_WEIGHT_LAST_TARGET * abs(wrap_scalar(angle - last)))
                 if best is None or cost < best[0]:
                     best = (cost, angle, sign)
         _, angle, sign = best if best is not None else (0.0, phi_i, 1.0)

@@ -17,7 +17,6 @@ whose ramp lag is about 1 / kp. Both are registered by name for configs: ``steer
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
@@ -113,13 +112,12 @@ class PDSteering:
     def rate_command_list(self, target_rad: list[float], measured_rad: list[float],
                           dt_s: float) -> list[float]:
         kp, kd = self.config.kp, self.config.kd
-        pi, tau = math.pi, 2.0 * math.pi                # wrap_scalar(a): pi - (pi - a) % tau
-        error = [pi - (pi - (target - measured)) % tau
+        error = [wrap_scalar(target - measured)
                  for target, measured in zip(target_rad, measured_rad, strict=True)]
         if self._last_error is None:
             d_error = [0.0] * len(error)
         else:
-            d_error = [(pi - (pi - (e - last)) % tau) / dt_s
+            d_error = [wrap_scalar(e - last) / dt_s
                        for e, last in zip(error, self._last_error, strict=True)]
         self._last_error = error
         return [kp * e + kd * d for e, d in zip(error, d_error, strict=True)]

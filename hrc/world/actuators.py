@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, wrap_angle
+from navstack.geometry import FloatArray, wrap_angle, wrap_scalar
 from navstack.kinematics import WheelStates, per_wheel
 
 
@@ -78,7 +78,6 @@ class WheelActuators:
         """
         wheels, max_rate = len(self.steer), self.max_steer_rate_rad_s
         steer_gain, drive_gain, max_change = self._gains(dt_s)
-        pi, two_pi = math.pi, 2.0 * math.pi
         states = [([0.0] * wheels, [0.0] * wheels) for _ in range(steps)]
         for w, (psi, psi_dot, theta_dot, rate_cmd, drive_cmd) in enumerate(zip(
                 self.steer, self.steer_rate, self.drive_rate, per_wheel(steer_rate_cmd, wheels),
@@ -86,7 +85,7 @@ class WheelActuators:
             rate_cmd = _clip(rate_cmd, max_rate)
             for steer, drive in states:
                 psi_dot += (rate_cmd - psi_dot) * steer_gain
-                psi = pi - (pi - (psi + psi_dot * dt_s)) % two_pi      # wrap_scalar, inline
+                psi = wrap_scalar(psi + psi_dot * dt_s)
                 # the drive's lag, then its acceleration limit on the change (_clip, inline)
                 change = theta_dot + (drive_cmd - theta_dot) * drive_gain - theta_dot
                 theta_dot += max_change if change > max_change else \
