@@ -17,9 +17,10 @@ sensing. Unhelkar et al., "Mobile Robots for Moving-Floor Assembly Lines", IEEE 
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -91,15 +92,27 @@ class SpeedSchedule:
             speed = change.speed_m_s
         return tuple(knots)
 
+    @cached_property
+    def _knot_times(self) -> tuple[float, ...]:
+        """The times of :attr:`_knots` (non-decreasing), for a binary search."""
+        return tuple(t for t, _ in self._knots)
+
     def speed_at(self, t_s: float) -> float:
-        """Signed belt speed in m/s along the direction of travel at time t_s."""
-        knots = self._knots
-        if not knots or t_s < knots[0][0]:
+        """Signed belt speed in m/s along the direction of travel at time t_s.
+
+        The pieces [t_i, t_i+1) of the profile are disjoint and in time order, so the one
+        holding t_s starts at the last knot at or before t_s (a bisection: it runs for every
+        belt at every physics substep); before the first knot the speed is the initial one,
+        from the last on the final one.
+        """
+        i = bisect.bisect_right(self._knot_times, t_s) - 1
+        if i < 0:
             return self.initial_speed_m_s
-        for (t0, v0), (t1, v1) in itertools.pairwise(knots):
-            if t0 <= t_s < t1:
-                return v0 + (v1 - v0) * (t_s - t0) / (t1 - t0)
-        return knots[-1][1]
+        knots = self._knots
+        if i + 1 == len(knots):
+            return knots[-1][1]
+        (t0, v0), (t1, v1) = knots[i], knots[i + 1]
+        return v0 + (v1 - v0) * (t_s - t0) / (t1 - t0)
 
     def distance_at(self, t_s: float) -> float:
         """Signed distance (m) the belt has travelled from t = 0 to t_s: the exact integral."""
@@ -169,23 +182,8 @@ class Belt:
         ``0 <= y_B(s) <= width``, ``start <= x_B(s) <= end`` and the segment itself. Plain
         floats: it runs for every tyre at every physics substep.
         """
-        origin_x, origin_y, c, s, width, start, end = self._strip_floats  # -theta into B
-        x, y = center_w[0] - origin_x, center_w[1] - origin_y
-        dx, dy = direction_w
-        x_b, y_b, dx_b, dy_b = c * x - s * y, s * x + c * y, c * dx - s * dy, s * dx + c * dy
-        half = 0.5 * length_m
-        # most patches lie well inside or well outside the belt: 1 or 0 without the intervals
-        reach_x, reach_y = half * abs(dx_b) + 1e-9, half * abs(dy_b) + 1e-9
-        if reach_y < y_b < width - reach_y and start + reach_x < x_b < end - reach_x:
-            return 1.0
-        if (y_b < -reach_y or y_b > width + reach_y
-                or x_b < start - reach_x or x_b > end + reach_x):
-            return 0.0
-        lo_y, hi_y = _solve_interval_1d(y_b, dy_b, 0.0, width)
-        lo_x, hi_x = _solve_interval_1d(x_b, dx_b, start, end)
-        lo = max(lo_y, lo_x, -half)
-        hi = min(hi_y, hi_x, half)
-        return min(max(hi - lo, 0.0), length_m) / length_m
+        return _fraction_on_strip(self._strip_floats, center_w[0], center_w[1], direction_w[0],
+                                  direction_w[1], length_m)
 
     def contains_point(self, x_w: float, y_w: float) -> bool:
         """:meth:`contains` of one point in plain floats."""
@@ -218,6 +216,28 @@ class Belt:
         return alpha, beta
 
 
+def _fraction_on_strip(strip: tuple[float, float, float, float, float, float, float],
+                       x_w: float, y_w: float, dx_w: float, dy_w: float, length_m: float) -> float:
+    """:meth:`Belt.fraction_of_segment_on` of the segment centred at (x_w, y_w) along
+    (dx_w, dy_w), on the strip given by ``Belt._strip_floats``."""
+    origin_x, origin_y, c, s, width, start, end = strip  # c, s: -theta, W into B
+    x, y = x_w - origin_x, y_w - origin_y
+    x_b, y_b, dx_b, dy_b = c * x - s * y, s * x + c * y, c * dx_w - s * dy_w, s * dx_w + c * dy_w
+    half = 0.5 * length_m
+    # most patches lie well inside or well outside the belt: 1 or 0 without the intervals
+    reach_x, reach_y = half * abs(dx_b) + 1e-9, half * abs(dy_b) + 1e-9
+    if reach_y < y_b < width - reach_y and start + reach_x < x_b < end - reach_x:
+        return 1.0
+    if (y_b < -reach_y or y_b > width + reach_y
+            or x_b < start - reach_x or x_b > end + reach_x):
+        return 0.0
+    lo_y, hi_y = _solve_interval_1d(y_b, dy_b, 0.0, width)
+    lo_x, hi_x = _solve_interval_1d(x_b, dx_b, start, end)
+    lo = max(lo_y, lo_x, -half)
+    hi = min(hi_y, hi_x, half)
+    return min(max(hi - lo, 0.0), length_m) / length_m
+
+
 def _solve_interval_1d(a0: float, da: float, low: float, high: float) -> tuple[float, float]:
     """The interval of s with ``low <= a0 + s da <= high`` (empty: lo > hi; all: +-inf)."""
     if abs(da) > 1e-12:
@@ -231,6 +251,8 @@ class Surface:
     """A floor of static regions and conveyor belts (belts must not overlap)."""
 
     belts: tuple[Belt, ...] = ()
+
+    CLEAR_MARGIN_M = 1e-6       # see belt_under_segments
 
     def belt_index_at(self, points_w: ArrayLike) -> np.ndarray:
         """Index of the belt under each point (...), -1 on the static floor."""
@@ -279,17 +301,54 @@ class Surface:
         over a handful of points (four tyres, every physics substep)."""
         if length_m <= 0.0:
             return self.velocities_at(centers_w, t_s)
-        belts = [(belt.fraction_of_segment_on, vx, vy) for belt, vx, vy
-                 in self._belt_velocities(t_s)]
+        belts = self._strip_velocities(t_s)
         velocities = []
-        for center, direction in zip(centers_w, directions_w, strict=True):
+        for (x, y), (dx, dy) in zip(centers_w, directions_w, strict=True):
             vx = vy = 0.0
-            for fraction_on, belt_vx, belt_vy in belts:
-                fraction = fraction_on(center, direction, length_m)
+            for strip, belt_vx, belt_vy in belts:
+                fraction = _fraction_on_strip(strip, x, y, dx, dy, length_m)
                 vx += fraction * belt_vx
                 vy += fraction * belt_vy
             velocities.append((vx, vy))
         return velocities
+
+    def belt_under_segments(self, x_w: float, y_w: float, reach_m: float,
+                            length_m: float) -> int | None:
+        """The belt under every segment of ``length_m`` along a unit direction centred within
+        ``reach_m`` of (x_w, y_w) (the tyres' contact patches around the robot's centre): its
+        index, -1 for the static floor, None if a belt's edge may cross such a segment.
+
+        A sufficient test, belt by belt: the centre lies inside the strip, or outside one of
+        its two slabs, by ``reach_m + length_m / 2 + CLEAR_MARGIN_M``. Where it answers, the
+        per-segment test of :meth:`mean_velocities_along` finds each segment wholly on that
+        belt (fraction exactly 1) and wholly off the others (exactly 0), so
+        :meth:`velocity_wholly_on` is its result: the margin (1 um) is far above that test's
+        own (1 nm) and its rounding.
+        """
+        margin = reach_m + 0.5 * length_m + self.CLEAR_MARGIN_M
+        found = -1
+        for i, (origin_x, origin_y, c, s, width, start, end) in enumerate(self._strips):
+            x, y = x_w - origin_x, y_w - origin_y
+            x_b, y_b = c * x - s * y, s * x + c * y
+            if margin < y_b < width - margin and start + margin < x_b < end - margin:
+                if found >= 0:
+                    return None                     # on two belts: they overlap
+                found = i
+            elif not (y_b < -margin or y_b > width + margin
+                      or x_b < start - margin or x_b > end + margin):
+                return None
+        return found
+
+    def velocity_wholly_on(self, index: int, t_s: float) -> tuple[float, float]:
+        """What :meth:`mean_velocities_along` gives for a segment wholly on belt ``index``
+        (-1: the static floor) and off the others: the same sum, the same floats."""
+        vx = vy = 0.0
+        for i, (c, s, speed_at) in enumerate(self._velocity_functions):
+            speed = speed_at(t_s)
+            fraction = 1.0 if i == index else 0.0
+            vx += fraction * (speed * c)
+            vy += fraction * (speed * s)
+        return vx, vy
 
     def velocities_at(self, points_w: Sequence[Sequence[float]],
                       t_s: float) -> list[tuple[float, float]]:
@@ -307,9 +366,37 @@ class Surface:
 
     def _belt_velocities(self, t_s: float) -> list[tuple[Belt, float, float]]:
         """Each belt with its surface velocity in W (``Belt.velocity_w``) as floats."""
+        return [(belt, speed * c, speed * s) for belt, (c, s), speed
+                in zip(self.belts, self._directions, self._speeds_at(t_s), strict=True)]
+
+    def _strip_velocities(self, t_s: float) -> list[tuple[tuple[float, ...], float, float]]:
+        """:meth:`_belt_velocities` with each belt's ``_strip_floats`` in place of the belt."""
         velocities = []
-        for belt in self.belts:
-            speed = belt.speed.speed_at(t_s)
-            c, s = belt._cos_sin
-            velocities.append((belt, speed * c, speed * s))
+        for strip, (c, s, speed_at) in zip(self._strips, self._velocity_functions, strict=True):
+            speed = speed_at(t_s)
+            velocities.append((strip, speed * c, speed * s))
         return velocities
+
+    def _speeds_at(self, t_s: float) -> list[float]:
+        return [speed_at(t_s) for speed_at in self._speed_functions]
+
+    @cached_property
+    def _velocity_functions(self) -> tuple[tuple[float, float, Callable[[float], float]], ...]:
+        """Each belt's direction (cos, sin) and ``speed.speed_at``: velocity_w, in floats."""
+        return tuple((c, s, speed_at) for (c, s), speed_at
+                     in zip(self._directions, self._speed_functions, strict=True))
+
+    @cached_property
+    def _directions(self) -> tuple[tuple[float, float], ...]:
+        """Each belt's ``_cos_sin``."""
+        return tuple(belt._cos_sin for belt in self.belts)
+
+    @cached_property
+    def _strips(self) -> tuple[tuple[float, ...], ...]:
+        """Each belt's ``_strip_floats``."""
+        return tuple(belt._strip_floats for belt in self.belts)
+
+    @cached_property
+    def _speed_functions(self) -> tuple[Callable[[float], float], ...]:
+        """Each belt's ``speed.speed_at``."""
+        return tuple(belt.speed.speed_at for belt in self.belts)

@@ -44,8 +44,15 @@ class WorldConfig(StrictConfig):
                               f"(the tyre law is stiff), got {self.dt_s / self.substeps:g} s")
 
 
-_SET_FORCE = pymunk.Body.force.fset
-_SET_TORQUE = pymunk.Body.torque.fset
+# The body's state through chipmunk's C functions (``pymunk.cp``, which pymunk's own Body
+# properties call): read and pushed at every substep, they skip the Python-level property,
+# the Vec2d built for each vector read and pymunk's ``__setattr__`` typing shim.
+_GET_ANGLE = pymunk.cp.cpBodyGetAngle
+_GET_POSITION = pymunk.cp.cpBodyGetPosition
+_GET_VELOCITY = pymunk.cp.cpBodyGetVelocity
+_GET_ANGULAR_VELOCITY = pymunk.cp.cpBodyGetAngularVelocity
+_SET_FORCE = pymunk.cp.cpBodySetForce
+_SET_TORQUE = pymunk.cp.cpBodySetTorque
 
 
 def box_inertia_kg_m2(mass_kg: float, length_m: float, width_m: float) -> float:
@@ -82,11 +89,13 @@ class MovingFloorWorld:
         self._wheel_xy = geometry.wheel_xy_m
         self._rotation_t = np.empty((2, 2))          # R(theta)^T, refilled every substep
         self._patch_length_m = config.tyres.contact_patch_length_m
+        self._wheel_reach_m = max(math.hypot(x, y) for x, y in self._wheel_xy.tolist())
 
     @property
     def pose_w(self) -> Pose2D:
-        x, y = self.body.position
-        return Pose2D(float(x), float(y), math.remainder(self.body.angle, 2 * math.pi))
+        body = self.body._body
+        position = _GET_POSITION(body)
+        return Pose2D(position.x, position.y, math.remainder(_GET_ANGLE(body), 2 * math.pi))
 
     @property
     def twist_w(self) -> Twist2D:
@@ -103,29 +112,59 @@ class MovingFloorWorld:
     def measure_wheels(self) -> WheelStates:
         return self.actuators.measure(self.rng)
 
-    def _slip_w(self, t_s: float, steer_rad: list[float], drive_rate_rad_s: list[float]
-                ) -> tuple[tuple[float, float], list[tuple[float, float]],
-                           list[tuple[float, float]]]:
-        """(body position, contact points, slip velocity of each wheel) in W, as floats.
+    def _push_body(self, t_s: float, steer_rad: list[float], drive_rate_rad_s: list[float],
+                   force_sum: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        """Set the body's force and torque (about its centre) to those of the tyres at t_s,
+        with the wheels at these angles and rates; return ``force_sum`` plus the tyre forces,
+        (F_x, F_y) in W per wheel (the step's running sum).
 
-        Four wheels: plain floats, numpy only for the rotation of the arms (see
-        :meth:`_arms_w`); omega x r = omega (-r_y, r_x).
+        Plain floats (four wheels, every substep), numpy only for the rotation of the arms
+        (see :meth:`_arms_w`): the slip at each contact point p = c + arm, omega x arm =
+        omega (-arm_y, arm_x); the torque is summed as pymunk's ``apply_force_at_world_point``
+        sums it, with p - c as (arm + c) - c (pymunk clears force and torque after every
+        step, and nothing else pushes the body).
         """
-        body = self.body
-        theta = body.angle
-        x, y = body.position
-        vx, vy = body.velocity
-        omega = body.angular_velocity
+        body = self.body._body                      # the chipmunk body (see _GET_ANGLE)
+        theta = _GET_ANGLE(body)
+        position, velocity = _GET_POSITION(body), _GET_VELOCITY(body)
+        x, y, vx, vy = position.x, position.y, velocity.x, velocity.y
+        omega = _GET_ANGULAR_VELOCITY(body)
         arms_w = self._arms_w(theta)
+        radius = self.geometry.wheel_radius_m
+        slip = []
+        for (ax, ay), (floor_x, floor_y), steer, rate in zip(
+                arms_w, self._floor_velocities(t_s, theta, x, y, arms_w, steer_rad),
+                steer_rad, drive_rate_rad_s, strict=True):
+            speed = rate * radius
+            slip.append((vx + omega * -ay - floor_x - math.cos(steer + theta) * speed,
+                         vy + omega * ax - floor_y - math.sin(steer + theta) * speed))
+        fx = fy = torque = 0.0
+        new_sum = []
+        for (ax, ay), (force_x, force_y), (sum_x, sum_y) in zip(
+                arms_w, tyre_force_list(slip, self._normal_load_n, self.config.tyres), force_sum,
+                strict=True):
+            fx += force_x
+            fy += force_y
+            torque += (ax + x - x) * force_y - (ay + y - y) * force_x
+            new_sum.append((sum_x + force_x, sum_y + force_y))
+        _SET_FORCE(body, (fx, fy))
+        _SET_TORQUE(body, torque)
+        return new_sum
+
+    def _floor_velocities(self, t_s: float, theta: float, x: float, y: float,
+                          arms_w: list[list[float]], steer_rad: list[float]
+                          ) -> list[tuple[float, float]]:
+        """The mean floor velocity over each contact patch (``Surface.mean_velocities_along``
+        at the contact points, along the rolling directions); when no belt edge comes near
+        the wheels, the one velocity of the belt (or floor) under the whole robot, without a
+        test per wheel."""
+        surface, length_m = self.surface, self._patch_length_m
+        under = surface.belt_under_segments(x, y, self._wheel_reach_m, length_m)
+        if under is not None:
+            return [surface.velocity_wholly_on(under, t_s)] * len(arms_w)
         points = [(ax + x, ay + y) for ax, ay in arms_w]
         roll_dirs = [(math.cos(steer + theta), math.sin(steer + theta)) for steer in steer_rad]
-        v_floor = self.surface.mean_velocities_along(points, roll_dirs, self._patch_length_m, t_s)
-        radius = self.geometry.wheel_radius_m
-        slip = [(vx + omega * -ay - fx - ux * (rate * radius),
-                 vy + omega * ax - fy - uy * (rate * radius))
-                for (ax, ay), (fx, fy), (ux, uy), rate
-                in zip(arms_w, v_floor, roll_dirs, drive_rate_rad_s, strict=True)]
-        return (x, y), points, slip
+        return surface.mean_velocities_along(points, roll_dirs, length_m, t_s)
 
     def _arms_w(self, theta: float) -> list[list[float]]:
         """The steering axes relative to the body's centre, in W: ``rotate(wheel_xy, theta)``,
@@ -133,28 +172,6 @@ class MovingFloorWorld:
         rotation_t, c, s = self._rotation_t, math.cos(theta), math.sin(theta)
         rotation_t[0, 0], rotation_t[0, 1], rotation_t[1, 0], rotation_t[1, 1] = c, s, -s, c
         return self._wheel_xy.dot(rotation_t).tolist()
-
-    def _apply_forces(self, position: tuple[float, float], points: list[tuple[float, float]],
-                      forces: list[tuple[float, float]], force_sum: list[tuple[float, float]]
-                      ) -> list[tuple[float, float]]:
-        """Set the body's force, and its torque about its centre at ``position``, to those of
-        the forces at their points, summed as pymunk's ``apply_force_at_world_point`` sums
-        them (pymunk clears both after every step, and nothing else pushes the body); return
-        ``force_sum + forces`` wheel by wheel (the step's running sum, in the same loop)."""
-        x, y = position
-        fx = fy = torque = 0.0
-        new_sum = []
-        for (px, py), (force_x, force_y), (sum_x, sum_y) in zip(points, forces, force_sum,
-                                                                strict=True):
-            fx += force_x
-            fy += force_y
-            torque += (px - x) * force_y - (py - y) * force_x
-            new_sum.append((sum_x + force_x, sum_y + force_y))
-        # the properties' setters themselves: ``body.force = ...`` would first go through
-        # pymunk's Python-level __setattr__ (a typing shim), at every substep
-        _SET_FORCE(self.body, (fx, fy))
-        _SET_TORQUE(self.body, torque)
-        return new_sum
 
     def step(self, steer_rate_cmd_rad_s: FloatArray, drive_rate_cmd_rad_s: FloatArray) -> None:
         """Advance by dt with the motor commands held; update the mean wheel forces."""
@@ -164,9 +181,7 @@ class MovingFloorWorld:
                                            c.substeps)
         force_sum = [(0.0, 0.0)] * len(self._wheel_xy)
         for k, (steer, drive_rate) in enumerate(wheel_states):
-            position, points, slip = self._slip_w(self.t_s + k * sub_dt, steer, drive_rate)
-            forces = tyre_force_list(slip, self._normal_load_n, c.tyres)
-            force_sum = self._apply_forces(position, points, forces, force_sum)
+            force_sum = self._push_body(self.t_s + k * sub_dt, steer, drive_rate, force_sum)
             self.space.step(sub_dt)
         self.wheel_forces_w = np.array(force_sum).reshape(-1, 2) / c.substeps
         self.t_s += c.dt_s

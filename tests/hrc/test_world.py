@@ -1,5 +1,7 @@
 """The physics world: tyre forces against the surface under each wheel."""
 
+import math
+
 import numpy as np
 import pymunk
 import pytest
@@ -86,29 +88,54 @@ def test_box_inertia_of_rob_at_work_footprint():
 def test_contact_points_are_the_pose_transform_of_the_wheels_bit_for_bit():
     world = MovingFloorWorld(WorldConfig(), ROB_AT_WORK_3, _belt_surface(), Pose2D(),
                              np.random.default_rng(0))
-    zero = [0.0] * 4
     for theta in np.random.default_rng(1).uniform(-7.0, 7.0, 200).tolist():
-        world.body.angle = theta
-        world.body.position = (12.3 * theta, -4.5 + theta)
-        _, points, _ = world._slip_w(0.0, zero, zero)
-        expected = Pose2D(*world.body.position, theta).transform(ROB_AT_WORK_3.wheel_xy_m)
+        x, y = 12.3 * theta, -4.5 + theta
+        points = [(ax + x, ay + y) for ax, ay in world._arms_w(theta)]   # as _push_body has them
+        expected = Pose2D(x, y, theta).transform(ROB_AT_WORK_3.wheel_xy_m)
         assert np.array_equal(np.array(points), expected)
 
 
+def test_floor_under_the_wheels_is_the_surface_mean_velocity_bit_for_bit():
+    """With or without the shortcut for a robot clear of every belt edge."""
+    surface = Surface((Belt(Pose2D(0.0, 0.0, 0.3), 2.0, SpeedSchedule.constant(0.1)),
+                       Belt(Pose2D(-1.0, 3.0, -0.2), 1.5, SpeedSchedule.ramp_on(-0.2, 1.0, 2.0),
+                            start_m=-3.0, end_m=4.0)))
+    world = MovingFloorWorld(WorldConfig(), ROB_AT_WORK_3, surface, Pose2D(),
+                             np.random.default_rng(0))
+    rng = np.random.default_rng(3)
+    length = world.config.tyres.contact_patch_length_m
+    shortcuts = 0
+    for _ in range(3000):
+        x, y, theta, t = rng.uniform(-5.0, 6.0), rng.uniform(-3.0, 6.0), rng.uniform(-4.0, 4.0), \
+            rng.uniform(0.0, 4.0)
+        steer = rng.uniform(-4.0, 4.0, 4).tolist()
+        arms = world._arms_w(theta)
+        points = [(ax + x, ay + y) for ax, ay in arms]
+        roll_dirs = [(math.cos(s + theta), math.sin(s + theta)) for s in steer]
+        expected = surface.mean_velocities_along(points, roll_dirs, length, t)
+        assert world._floor_velocities(t, theta, x, y, arms, steer) == expected
+        shortcuts += surface.belt_under_segments(x, y, world._wheel_reach_m, length) is not None
+    assert 1000 < shortcuts < 2900
+
+
 def test_tyre_forces_load_the_body_as_pymunk_applies_them():
-    world = MovingFloorWorld(WorldConfig(), ROB_AT_WORK_3, Surface(), Pose2D(0.7, -1.2, 0.4),
+    world = MovingFloorWorld(WorldConfig(), ROB_AT_WORK_3, _belt_surface(), Pose2D(0.7, -1.2, 0.4),
                              np.random.default_rng(0))
     reference = pymunk.Body(1.0, 1.0)
     rng = np.random.default_rng(2)
     for _ in range(50):
-        position = tuple(rng.normal(0.0, 10.0, 2).tolist())
+        position = tuple(rng.normal(0.0, 2.0, 2).tolist())
         world.body.position = reference.position = position
-        points = [tuple(p) for p in (rng.normal(0.0, 0.4, (4, 2)) + position).tolist()]
-        forces = [tuple(f) for f in rng.normal(0.0, 200.0, (4, 2)).tolist()]
-        sums = world._apply_forces(world.body.position, points, forces, [(1.0, -2.0)] * 4)
+        world.body.angle = theta = rng.uniform(-4.0, 4.0)
+        world.body.velocity = tuple(rng.normal(0.0, 0.5, 2).tolist())
+        world.body.angular_velocity = rng.normal(0.0, 0.5)
+        steer, rates = rng.uniform(-4.0, 4.0, 4).tolist(), rng.normal(0.0, 5.0, 4).tolist()
+        forces = world._push_body(1.0, steer, rates, [(0.0, 0.0)] * 4)   # 0 + F = F
+        force, torque = tuple(world.body.force), world.body.torque
         reference.force, reference.torque = (0.0, 0.0), 0.0
-        for force, point in zip(forces, points, strict=True):
-            reference.apply_force_at_world_point(force, point)
-        assert tuple(world.body.force) == tuple(reference.force)
-        assert world.body.torque == reference.torque
+        for f, (ax, ay) in zip(forces, world._arms_w(theta), strict=True):
+            reference.apply_force_at_world_point(f, (ax + position[0], ay + position[1]))
+        assert force == tuple(reference.force)
+        assert torque == reference.torque
+        sums = world._push_body(1.0, steer, rates, [(1.0, -2.0)] * 4)
         assert sums == [(1.0 + fx, -2.0 + fy) for fx, fy in forces]

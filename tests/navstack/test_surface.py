@@ -1,5 +1,7 @@
 """Belts, speed schedules and the surface velocity field."""
 
+import collections
+import itertools
 import math
 
 import numpy as np
@@ -233,3 +235,61 @@ def test_distance_at_is_the_integral_of_speed(schedule):
     numeric = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))))
     for k in range(0, len(t), 1000):
         assert schedule.distance_at(float(t[k])) == pytest.approx(numeric[k], abs=1e-4)
+
+
+def _speed_at_reference(schedule: SpeedSchedule, t_s: float) -> float:
+    """The linear scan over the knots that SpeedSchedule.speed_at's bisection replaced."""
+    knots = schedule._knots
+    if not knots or t_s < knots[0][0]:
+        return schedule.initial_speed_m_s
+    for (t0, v0), (t1, v1) in itertools.pairwise(knots):
+        if t0 <= t_s < t1:
+            return v0 + (v1 - v0) * (t_s - t0) / (t1 - t0)
+    return knots[-1][1]
+
+
+def test_speed_at_bisection_equals_the_scan_bit_for_bit():
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        t, changes = rng.uniform(-2.0, 2.0), []
+        for _ in range(int(rng.integers(0, 6))):
+            ramp = float(rng.choice([0.0, rng.uniform(0.0, 2.0)]))
+            changes.append(SpeedChange(t, float(rng.uniform(-0.1, 0.1)), ramp))
+            t += ramp + float(rng.choice([0.0, rng.uniform(0.0, 3.0)]))    # back to back, too
+        schedule = SpeedSchedule(float(rng.uniform(-0.1, 0.1)), tuple(changes))
+        times = [*rng.uniform(-3.0, t + 1.0, 50).tolist(), *schedule._knot_times, math.nan]
+        for time in times:
+            expected = _speed_at_reference(schedule, time)
+            assert schedule.speed_at(time) == expected or math.isnan(expected)
+
+
+def test_belt_under_segments_answers_only_where_every_segment_is_on_one_belt():
+    surface = Surface((Belt(Pose2D(0.0, 0.0, 0.3), 2.0, SpeedSchedule.constant(0.1)),
+                       Belt(Pose2D(0.0, 2.0, 0.3), 1.5, SpeedSchedule.constant(-0.05)),  # adjacent
+                       Belt(Pose2D(-1.0, 5.0, -1.2), 2.5, SpeedSchedule.ramp_on(0.2, 1.0, 2.0),
+                            start_m=-3.0, end_m=4.0)))
+    rng = np.random.default_rng(8)
+    reach, length = 0.4, 0.03
+    answers = collections.Counter()
+    for _ in range(5000):
+        x, y, t = rng.uniform(-5.0, 5.0), rng.uniform(-3.0, 8.0), rng.uniform(0.0, 4.0)
+        under = surface.belt_under_segments(x, y, reach, length)
+        answers[under] += 1
+        if under is None:
+            continue
+        offsets = rng.normal(size=(8, 2))
+        offsets *= rng.uniform(0.0, reach, (8, 1)) / np.linalg.norm(offsets, axis=1)[:, None]
+        headings = rng.uniform(-4.0, 4.0, 8)
+        centres = (offsets + np.array([x, y])).tolist()
+        directions = np.stack([np.cos(headings), np.sin(headings)], axis=1).tolist()
+        expected = surface.velocity_wholly_on(under, t)
+        assert surface.mean_velocities_along(centres, directions, length, t) == [expected] * 8
+    assert all(answers[k] > 150 for k in (None, -1, 0, 1, 2)), answers
+
+
+def test_velocity_wholly_on_a_belt_is_its_velocity():
+    surface = Surface((Belt(Pose2D(0.0, 0.0, 0.3), 2.0, SpeedSchedule.constant(0.1)),
+                       Belt(Pose2D(0.0, 4.0, 0.0), 1.0, SpeedSchedule.constant(-0.05))))
+    assert surface.velocity_wholly_on(-1, 0.0) == (0.0, 0.0)
+    assert surface.velocity_wholly_on(0, 0.0) == tuple(surface.belts[0].velocity_w(0.0))
+    assert surface.velocity_wholly_on(1, 0.0) == tuple(surface.belts[1].velocity_w(0.0))
