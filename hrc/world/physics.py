@@ -18,7 +18,7 @@ import numpy as np
 import pymunk
 
 from hrc.world.actuators import ActuatorConfig, WheelActuators
-from hrc.world.tyres import TyreConfig, tyre_force_list
+from hrc.world.tyres import TyreConfig, saturated_force
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
 from navstack.geometry import FloatArray, Pose2D, Twist2D
@@ -89,6 +89,8 @@ class MovingFloorWorld:
         self._wheel_xy = geometry.wheel_xy_m
         self._rotation_t = np.empty((2, 2))          # R(theta)^T, refilled every substep
         self._patch_length_m = config.tyres.contact_patch_length_m
+        self._tyre_constants = (geometry.wheel_radius_m, config.tyres.slip_stiffness_n_s_m,
+                                config.tyres.friction_coefficient * self._normal_load_n)
         self._wheel_reach_m = max(math.hypot(x, y) for x, y in self._wheel_xy.tolist())
 
     @property
@@ -130,19 +132,16 @@ class MovingFloorWorld:
         x, y, vx, vy = position.x, position.y, velocity.x, velocity.y
         omega = _GET_ANGULAR_VELOCITY(body)
         arms_w = self._arms_w(theta)
-        radius = self.geometry.wheel_radius_m
-        slip = []
-        for (ax, ay), (floor_x, floor_y), steer, rate in zip(
-                arms_w, self._floor_velocities(t_s, theta, x, y, arms_w, steer_rad),
-                steer_rad, drive_rate_rad_s, strict=True):
-            speed = rate * radius
-            slip.append((vx + omega * -ay - floor_x - math.cos(steer + theta) * speed,
-                         vy + omega * ax - floor_y - math.sin(steer + theta) * speed))
+        radius, stiffness, limit = self._tyre_constants
         fx = fy = torque = 0.0
         new_sum = []
-        for (ax, ay), (force_x, force_y), (sum_x, sum_y) in zip(
-                arms_w, tyre_force_list(slip, self._normal_load_n, self.config.tyres), force_sum,
-                strict=True):
+        for (ax, ay), (floor_x, floor_y), steer, rate, (sum_x, sum_y) in zip(
+                arms_w, self._floor_velocities(t_s, theta, x, y, arms_w, steer_rad),
+                steer_rad, drive_rate_rad_s, force_sum, strict=True):
+            speed = rate * radius
+            force_x, force_y = saturated_force(
+                vx + omega * -ay - floor_x - math.cos(steer + theta) * speed,
+                vy + omega * ax - floor_y - math.sin(steer + theta) * speed, stiffness, limit)
             fx += force_x
             fy += force_y
             torque += (ax + x - x) * force_y - (ay + y - y) * force_x

@@ -47,22 +47,27 @@ def tyre_forces(slip_w: FloatArray, normal_load_n: FloatArray, config: TyreConfi
 def tyre_force(slip_x: float, slip_y: float, normal_load_n: float,
                config: TyreConfig) -> tuple[float, float]:
     """The force law above for one wheel in plain floats: (F_x, F_y)."""
-    return tyre_force_list([(slip_x, slip_y)], normal_load_n, config)[0]
+    return saturated_force(slip_x, slip_y, config.slip_stiffness_n_s_m,
+                           config.friction_coefficient * normal_load_n)
 
 
 def tyre_force_list(slip_w: list[tuple[float, float]], normal_load_n: float,
                     config: TyreConfig) -> list[tuple[float, float]]:
     """The force law above in plain floats, (F_x, F_y) per wheel, all with the same normal
-    load: the world's substeps."""
+    load."""
     stiffness = config.slip_stiffness_n_s_m
     limit = config.friction_coefficient * normal_load_n
-    forces = []
-    for slip_x, slip_y in slip_w:
-        fx = -stiffness * slip_x
-        fy = -stiffness * slip_y
-        magnitude = math.sqrt(fx * fx + fy * fy)
-        if magnitude > limit:
-            scale = limit / max(magnitude, 1e-12)
-            fx, fy = fx * scale, fy * scale
-        forces.append((fx, fy))
-    return forces
+    return [saturated_force(slip_x, slip_y, stiffness, limit) for slip_x, slip_y in slip_w]
+
+
+def saturated_force(slip_x: float, slip_y: float, stiffness_n_s_m: float,
+                    limit_n: float) -> tuple[float, float]:
+    """The force law above for one wheel, given C and the friction limit mu N: (F_x, F_y).
+    The world calls it for every tyre at every substep."""
+    fx = -stiffness_n_s_m * slip_x
+    fy = -stiffness_n_s_m * slip_y
+    magnitude = math.sqrt(fx * fx + fy * fy)
+    if magnitude > limit_n:
+        scale = limit_n / max(magnitude, 1e-12)
+        return fx * scale, fy * scale
+    return fx, fy

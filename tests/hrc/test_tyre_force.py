@@ -5,7 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from hrc.world.tyres import TyreConfig, tyre_force, tyre_forces
+from hrc.world.tyres import (
+    TyreConfig,
+    saturated_force,
+    tyre_force,
+    tyre_force_list,
+    tyre_forces,
+)
 
 
 def test_tyre_force_is_tyre_forces_of_one_wheel():
@@ -25,3 +31,29 @@ def test_tyre_force_is_linear_then_saturates():
     fx, fy = tyre_force(1.0, 1.0, 294.3, config)
     assert math.hypot(fx, fy) == pytest.approx(0.8 * 294.3)
     assert fx == pytest.approx(fy) and fx < 0.0
+
+
+def _law_reference(slip_x: float, slip_y: float, load: float,
+                   config: TyreConfig) -> tuple[float, float]:
+    """The law as the module's docstring writes it, step by step."""
+    fx, fy = -config.slip_stiffness_n_s_m * slip_x, -config.slip_stiffness_n_s_m * slip_y
+    limit = config.friction_coefficient * load
+    magnitude = math.sqrt(fx * fx + fy * fy)
+    if magnitude > limit:
+        scale = limit / max(magnitude, 1e-12)
+        fx, fy = fx * scale, fy * scale
+    return fx, fy
+
+
+def test_every_form_of_the_law_gives_the_same_floats():
+    config = TyreConfig()
+    rng = np.random.default_rng(5)
+    slip = np.concatenate([rng.normal(0.0, 0.01, (300, 2)), rng.normal(0.0, 1.0, (300, 2)),
+                           [[0.0, 0.0]]]).tolist()
+    load = 294.3
+    expected = [_law_reference(sx, sy, load, config) for sx, sy in slip]
+    limit = config.friction_coefficient * load
+    assert [saturated_force(sx, sy, config.slip_stiffness_n_s_m, limit)
+            for sx, sy in slip] == expected
+    assert tyre_force_list([tuple(s) for s in slip], load, config) == expected
+    assert [tyre_force(sx, sy, load, config) for sx, sy in slip] == expected
