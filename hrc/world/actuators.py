@@ -78,7 +78,7 @@ class WheelActuators:
         """
         wheels, max_rate = len(self.steer), self.max_steer_rate_rad_s
         steer_gain, drive_gain, max_change = self._gains(dt_s)
-        pi, two_pi = math.pi, 2.0 * math.pi
+        min_change, pi, two_pi = -max_change, math.pi, 2.0 * math.pi
         states = [([0.0] * wheels, [0.0] * wheels) for _ in range(steps)]
         for w, (psi, psi_dot, theta_dot, rate_cmd, drive_cmd) in enumerate(zip(
                 self.steer, self.steer_rate, self.drive_rate, per_wheel(steer_rate_cmd, wheels),
@@ -90,7 +90,7 @@ class WheelActuators:
                 # the drive's lag, then its acceleration limit on the change (_clip, inline)
                 change = theta_dot + (drive_cmd - theta_dot) * drive_gain - theta_dot
                 theta_dot += max_change if change > max_change else \
-                    -max_change if change < -max_change else change
+                    min_change if change < min_change else change
                 steer[w], drive[w] = psi, theta_dot
             self.steer[w], self.steer_rate[w], self.drive_rate[w] = psi, psi_dot, theta_dot
         return states

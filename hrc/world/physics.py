@@ -182,5 +182,6 @@ class MovingFloorWorld:
         for k, (steer, drive_rate) in enumerate(wheel_states):
             force_sum = self._push_body(self.t_s + k * sub_dt, steer, drive_rate, force_sum)
             self.space.step(sub_dt)
-        self.wheel_forces_w = np.array(force_sum).reshape(-1, 2) / c.substeps
+        self.wheel_forces_w = np.array([total / c.substeps for wheel in force_sum
+                                        for total in wheel]).reshape(-1, 2)
         self.t_s += c.dt_s
