@@ -20,7 +20,7 @@ from __future__ import annotations
 import bisect
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -105,10 +105,10 @@ class SpeedSchedule:
         belt at every physics substep); before the first knot the speed is the initial one,
         from the last on the final one.
         """
-        i = bisect.bisect_right(self._knot_times, t_s) - 1
-        if i < 0:
-            return self.initial_speed_m_s
         knots = self._knots
+        if not knots or t_s < knots[0][0]:
+            return self.initial_speed_m_s
+        i = bisect.bisect_right(self._knot_times, t_s) - 1          # >= 0 here
         if i + 1 == len(knots):
             return knots[-1][1]
         (t0, v0), (t1, v1) = knots[i], knots[i + 1]
@@ -327,7 +327,8 @@ class Surface:
         """
         margin = reach_m + 0.5 * length_m + self.CLEAR_MARGIN_M
         found = -1
-        for i, (origin_x, origin_y, c, s, width, start, end) in enumerate(self._strips):
+        for i, belt in enumerate(self.belts):
+            origin_x, origin_y, c, s, width, start, end = belt._strip_floats
             x, y = x_w - origin_x, y_w - origin_y
             x_b, y_b = c * x - s * y, s * x + c * y
             if margin < y_b < width - margin and start + margin < x_b < end - margin:
@@ -343,8 +344,9 @@ class Surface:
         """What :meth:`mean_velocities_along` gives for a segment wholly on belt ``index``
         (-1: the static floor) and off the others: the same sum, the same floats."""
         vx = vy = 0.0
-        for i, (c, s, speed_at) in enumerate(self._velocity_functions):
-            speed = speed_at(t_s)
+        for i, belt in enumerate(self.belts):
+            speed = belt.speed.speed_at(t_s)
+            c, s = belt._cos_sin
             fraction = 1.0 if i == index else 0.0
             vx += fraction * (speed * c)
             vy += fraction * (speed * s)
@@ -366,37 +368,19 @@ class Surface:
 
     def _belt_velocities(self, t_s: float) -> list[tuple[Belt, float, float]]:
         """Each belt with its surface velocity in W (``Belt.velocity_w``) as floats."""
-        return [(belt, speed * c, speed * s) for belt, (c, s), speed
-                in zip(self.belts, self._directions, self._speeds_at(t_s), strict=True)]
-
-    def _strip_velocities(self, t_s: float) -> list[tuple[tuple[float, ...], float, float]]:
-        """:meth:`_belt_velocities` with each belt's ``_strip_floats`` in place of the belt."""
         velocities = []
-        for strip, (c, s, speed_at) in zip(self._strips, self._velocity_functions, strict=True):
-            speed = speed_at(t_s)
-            velocities.append((strip, speed * c, speed * s))
+        for belt in self.belts:
+            speed = belt.speed.speed_at(t_s)
+            c, s = belt._cos_sin
+            velocities.append((belt, speed * c, speed * s))
         return velocities
 
-    def _speeds_at(self, t_s: float) -> list[float]:
-        return [speed_at(t_s) for speed_at in self._speed_functions]
-
-    @cached_property
-    def _velocity_functions(self) -> tuple[tuple[float, float, Callable[[float], float]], ...]:
-        """Each belt's direction (cos, sin) and ``speed.speed_at``: velocity_w, in floats."""
-        return tuple((c, s, speed_at) for (c, s), speed_at
-                     in zip(self._directions, self._speed_functions, strict=True))
-
-    @cached_property
-    def _directions(self) -> tuple[tuple[float, float], ...]:
-        """Each belt's ``_cos_sin``."""
-        return tuple(belt._cos_sin for belt in self.belts)
-
-    @cached_property
-    def _strips(self) -> tuple[tuple[float, ...], ...]:
-        """Each belt's ``_strip_floats``."""
-        return tuple(belt._strip_floats for belt in self.belts)
-
-    @cached_property
-    def _speed_functions(self) -> tuple[Callable[[float], float], ...]:
-        """Each belt's ``speed.speed_at``."""
-        return tuple(belt.speed.speed_at for belt in self.belts)
+    def _strip_velocities(self, t_s: float) -> list[tuple[tuple[float, ...], float, float]]:
+        """:meth:`_belt_velocities` with each belt's ``_strip_floats`` in place of the belt
+        (from the belts at each call: the robot's estimate is a new Surface every cycle)."""
+        velocities = []
+        for belt in self.belts:
+            speed = belt.speed.speed_at(t_s)
+            c, s = belt._cos_sin
+            velocities.append((belt._strip_floats, speed * c, speed * s))
+        return velocities
