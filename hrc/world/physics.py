@@ -44,15 +44,10 @@ class WorldConfig(StrictConfig):
                               f"(the tyre law is stiff), got {self.dt_s / self.substeps:g} s")
 
 
-# The body's state through chipmunk's C functions (``pymunk.cp``, which pymunk's own Body
-# properties call): read and pushed at every substep, they skip the Python-level property,
-# the Vec2d built for each vector read and pymunk's ``__setattr__`` typing shim.
-_GET_ANGLE = pymunk.cp.cpBodyGetAngle
-_GET_POSITION = pymunk.cp.cpBodyGetPosition
-_GET_VELOCITY = pymunk.cp.cpBodyGetVelocity
-_GET_ANGULAR_VELOCITY = pymunk.cp.cpBodyGetAngularVelocity
-_SET_FORCE = pymunk.cp.cpBodySetForce
-_SET_TORQUE = pymunk.cp.cpBodySetTorque
+# The properties' own setters: ``body.force = ...`` would first go through pymunk's
+# Python-level ``__setattr__`` (a typing shim), at every substep.
+_SET_FORCE = pymunk.Body.force.fset
+_SET_TORQUE = pymunk.Body.torque.fset
 
 
 def box_inertia_kg_m2(mass_kg: float, length_m: float, width_m: float) -> float:
@@ -95,9 +90,9 @@ class MovingFloorWorld:
 
     @property
     def pose_w(self) -> Pose2D:
-        body = self.body._body
-        position = _GET_POSITION(body)
-        return Pose2D(position.x, position.y, math.remainder(_GET_ANGLE(body), 2 * math.pi))
+        body = self.body
+        position = body.position
+        return Pose2D(position.x, position.y, math.remainder(body.angle, 2 * math.pi))
 
     @property
     def twist_w(self) -> Twist2D:
@@ -126,11 +121,10 @@ class MovingFloorWorld:
         sums it, with p - c as (arm + c) - c (pymunk clears force and torque after every
         step, and nothing else pushes the body).
         """
-        body = self.body._body                      # the chipmunk body (see _GET_ANGLE)
-        theta = _GET_ANGLE(body)
-        position, velocity = _GET_POSITION(body), _GET_VELOCITY(body)
-        x, y, vx, vy = position.x, position.y, velocity.x, velocity.y
-        omega = _GET_ANGULAR_VELOCITY(body)
+        body = self.body
+        theta = body.angle
+        (x, y), (vx, vy) = body.position, body.velocity
+        omega = body.angular_velocity
         arms_w = self._arms_w(theta)
         radius, stiffness, limit = self._tyre_constants
         fx = fy = torque = 0.0
