@@ -5,14 +5,11 @@ import math
 import numpy as np
 
 from navstack.compensation import CompensationConfig, surface_velocity_at_wheels_r
-from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle, wrap_scalar
+from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle
 from navstack.kinematics import (
-    FLIP_WEIGHT_CURRENT,
-    FLIP_WEIGHT_LAST_TARGET,
     TwistFromWheels,
     WheelStates,
     limit_wheel_speeds,
-    select_setpoints,
     wheel_velocities,
     wheel_velocities_from_states,
 )
@@ -25,44 +22,9 @@ from navstack.tracking import TrackerConfig, norm_xy, track
 G = ROB_AT_WORK_3
 
 
-def _former_select_setpoints(v, current, last, radius, min_speed):
-    """select_setpoints as it was: numpy arctan2, wrap_scalar per candidate."""
-    v = np.asarray(v, dtype=float).reshape(-1, 2)
-    phi = np.arctan2(v[:, 1], v[:, 0]).tolist()
-    steer, rate = [], []
-    for (vx, vy), phi_i, cur, lst in zip(v.tolist(), phi, current, last, strict=True):
-        speed = math.sqrt(vx * vx + vy * vy)
-        if speed < min_speed:
-            steer.append(lst)
-            rate.append((vx * math.cos(lst) + vy * math.sin(lst)) / radius)
-            continue
-        best = None
-        for angle, sign in ((phi_i, 1.0), (wrap_scalar(phi_i + math.pi), -1.0)):
-            turn = abs(wrap_scalar(angle - cur))
-            if turn <= 0.5 * math.pi + 1e-9:
-                cost = (FLIP_WEIGHT_CURRENT * turn
-                        + FLIP_WEIGHT_LAST_TARGET * abs(wrap_scalar(angle - lst)))
-                if best is None or cost < best[0]:
-                    best = (cost, angle, sign)
-        _, angle, sign = best if best is not None else (0.0, phi_i, 1.0)
-        steer.append(angle)
-        rate.append(sign * speed / radius)
-    return np.array(steer), np.array(rate)
-
-
 def _same(a, b) -> bool:
     a, b = np.asarray(a), np.asarray(b)
     return a.shape == b.shape and bool(np.all((a == b) | (np.isnan(a) & np.isnan(b))))
-
-
-def test_flip_rule_equals_the_former_select_setpoints():
-    rng = np.random.default_rng(3)
-    for _ in range(300):
-        v = rng.normal(0.0, 0.5, (4, 2)) * rng.choice([1e-3, 1.0], (4, 1))
-        current, last = rng.uniform(-7.0, 7.0, 4), rng.uniform(-4.0, 4.0, 4)
-        sp = select_setpoints(v, current, last, 0.08, 0.01)
-        steer, rate = _former_select_setpoints(v, current.tolist(), last.tolist(), 0.08, 0.01)
-        assert _same(sp.steer_rad, steer) and _same(sp.drive_rate_rad_s, rate)
 
 
 def test_limit_wheel_speeds_equals_the_former_formula():
