@@ -7,7 +7,9 @@ this process, which other jobs on the machine disturb less), overall and per pha
 cycle, for each fidelity profile: ``full`` (data/robots/rob_at_work_3.toml, the built-in
 configuration) and ``batch`` (data/robots/rob_at_work_3_batch.toml). Target (issue 5):
 RTF >= 50. ``machine_reference_ms`` times a fixed workload, so that figures from different
-machines can be compared. Prints a table and one JSON object.
+machines can be compared. One core means one: BLAS and OpenCV are held to one thread (their
+pools would otherwise add a second core's work to the wall time's credit). Prints a table and
+one JSON object.
 
     .venv/bin/python benchmarks/factory.py [--profile full|batch|both] [--iterations N]
 """
@@ -15,9 +17,13 @@ machines can be compared. Prints a table and one JSON object.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
+os.environ.update(OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")   # before numpy loads BLAS
+
+import cv2
 import numpy as np
 from timing import machine_reference_ms, report
 
@@ -60,6 +66,7 @@ def main() -> None:
     parser.add_argument("--goal-b-every", type=int, default=0,
                         help="every K-th iteration also goes to Goal-B (default 0: never)")
     args = parser.parse_args()
+    cv2.setNumThreads(1)
     result = {"machine_reference_ms": machine_reference_ms()}
     for profile in PROFILES if args.profile == "both" else (args.profile,):
         result |= measure(profile, args.iterations, args.goal_b_every)
