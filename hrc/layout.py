@@ -30,7 +30,7 @@ import dataclasses
 import difflib
 import itertools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -278,7 +278,7 @@ class Layout:
         reach = max(math.hypot(x, y) for x, y in footprint_r.tolist()) + _PRUNE_M
         x, y, half = pose_w.x, pose_w.y, 0.5 * self.wall_thickness_m
         walls = [k for k, wall in enumerate(self.walls)
-                 if not _point_segment_distance_xy(x, y, wall) > reach + half]
+                 if not _point_segment_distance((x, y), wall.start, wall.end) > reach + half]
         boxes = [box for box in self.boxes
                  if not _rectangle_gap(x, y, box.pose_w, box.length_m, box.width_m) > reach]
         return walls, boxes, self._cars_within(pose_w, reach, p_b_m)
@@ -320,15 +320,11 @@ def _convex_overlap(a: FloatArray, b: FloatArray) -> bool:
     return True
 
 
-def _point_segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> float:
-    ab = b - a
-    s = float(np.clip(np.dot(p - a, ab) / max(float(np.dot(ab, ab)), 1e-30), 0.0, 1.0))
-    return float(np.linalg.norm(p - (a + s * ab)))
-
-
-def _point_segment_distance_xy(x: float, y: float, segment: Segment) -> float:
-    """Distance (m) from the point (x, y) to a segment, in plain floats (for the reach tests)."""
-    (ax, ay), (bx, by) = segment.start, segment.end
+def _point_segment_distance(p: Sequence[float], a: Sequence[float], b: Sequence[float]
+                            ) -> float:
+    """Distance (m) from the point p to the segment a-b (each an (x, y) pair), in plain
+    floats: the reach tests call it in loops, the geometry tests on polygon corners."""
+    (x, y), (ax, ay), (bx, by) = p, a, b
     dx, dy = bx - ax, by - ay
     s = min(max(((x - ax) * dx + (y - ay) * dy) / max(dx * dx + dy * dy, 1e-30), 0.0), 1.0)
     return math.hypot(x - ax - s * dx, y - ay - s * dy)
