@@ -51,15 +51,6 @@ def tyre_force(slip_x: float, slip_y: float, normal_load_n: float,
                            config.friction_coefficient * normal_load_n)
 
 
-def tyre_force_list(slip_w: list[tuple[float, float]], normal_load_n: float,
-                    config: TyreConfig) -> list[tuple[float, float]]:
-    """The force law above in plain floats, (F_x, F_y) per wheel, all with the same normal
-    load."""
-    stiffness = config.slip_stiffness_n_s_m
-    limit = config.friction_coefficient * normal_load_n
-    return [saturated_force(slip_x, slip_y, stiffness, limit) for slip_x, slip_y in slip_w]
-
-
 def saturated_force(slip_x: float, slip_y: float, stiffness_n_s_m: float,
                     limit_n: float) -> tuple[float, float]:
     """The force law above for one wheel, given C and the friction limit mu N: (F_x, F_y).

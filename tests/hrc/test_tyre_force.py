@@ -9,7 +9,6 @@ from hrc.world.tyres import (
     TyreConfig,
     saturated_force,
     tyre_force,
-    tyre_force_list,
     tyre_forces,
 )
 
@@ -55,5 +54,4 @@ def test_every_form_of_the_law_gives_the_same_floats():
     limit = config.friction_coefficient * load
     assert [saturated_force(sx, sy, config.slip_stiffness_n_s_m, limit)
             for sx, sy in slip] == expected
-    assert tyre_force_list([tuple(s) for s in slip], load, config) == expected
     assert [tyre_force(sx, sy, load, config) for sx, sy in slip] == expected
