@@ -344,12 +344,10 @@ class Surface:
         """What :meth:`mean_velocities_along` gives for a segment wholly on belt ``index``
         (-1: the static floor) and off the others: the same sum, the same floats."""
         vx = vy = 0.0
-        for i, belt in enumerate(self.belts):
-            speed = belt.speed.speed_at(t_s)
-            c, s = belt._cos_sin
+        for i, (_, belt_vx, belt_vy) in enumerate(self._belt_velocities(t_s)):
             fraction = 1.0 if i == index else 0.0
-            vx += fraction * (speed * c)
-            vy += fraction * (speed * s)
+            vx += fraction * belt_vx
+            vy += fraction * belt_vy
         return vx, vy
 
     def velocities_at(self, points_w: Sequence[Sequence[float]],
@@ -378,9 +376,4 @@ class Surface:
     def _strip_velocities(self, t_s: float) -> list[tuple[tuple[float, ...], float, float]]:
         """:meth:`_belt_velocities` with each belt's ``_strip_floats`` in place of the belt
         (from the belts at each call: the robot's estimate is a new Surface every cycle)."""
-        velocities = []
-        for belt in self.belts:
-            speed = belt.speed.speed_at(t_s)
-            c, s = belt._cos_sin
-            velocities.append((belt._strip_floats, speed * c, speed * s))
-        return velocities
+        return [(belt._strip_floats, vx, vy) for belt, vx, vy in self._belt_velocities(t_s)]
