@@ -51,8 +51,7 @@ def surface_velocity_at_wheels_r(surface: Surface, pose_w: Pose2D, wheel_xy_m: A
     ahead_r = [(x + vx * lookahead, y + vy * lookahead) for (x, y), (vx, vy)
                in zip(_floats(wheel_xy_m), _floats(wheel_velocities_r), strict=True)]
     theta = pose_w.theta
-    centers_w = [(x + pose_w.x, y + pose_w.y)         # Pose2D.transform, the shift in floats
-                 for x, y in rotate(np.array(ahead_r).reshape(-1, 2), theta).tolist()]
+    centers_w = pose_w.transform(np.array(ahead_r).reshape(-1, 2)).tolist()
     headings_w = [steer + theta for steer in _floats(steer_rad)]
     patch_dirs_w = [(math.cos(h), math.sin(h)) for h in headings_w]
     v_surf_w = surface.mean_velocities_along(centers_w, patch_dirs_w,

@@ -43,10 +43,10 @@ import numpy as np
 
 from navstack.config import StrictConfig, param
 from navstack.errors import PlanningError
-from navstack.geometry import FloatArray, Pose2D, Twist2D, wrap_scalar
+from navstack.geometry import FloatArray, Pose2D, Twist2D, norm_xy, wrap_scalar
 from navstack.map import CarLine
 from navstack.planning.navigator import FloorDisplacement, Navigator, Obstacles
-from navstack.tracking import TrackerConfig, norm_xy, track
+from navstack.tracking import TrackerConfig, track
 
 PHASES = ("wait", "to_a", "task_a", "to_b", "task_b", "to_start")
 NAVIGATING = ("to_a", "to_b", "to_start")

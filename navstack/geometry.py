@@ -71,6 +71,14 @@ def rotate_xy(x: float, y: float, theta: float) -> tuple[float, float]:
     return rotated_x, rotated_y
 
 
+def norm_xy(x: float, y: float) -> float:
+    """``np.linalg.norm`` of the vector (x, y): the same float. numpy squares it with a BLAS
+    dot (fused multiply-add), so the dot stays in numpy; sqrt rounds alike everywhere."""
+    vector = np.empty(2)
+    vector[0], vector[1] = x, y
+    return math.sqrt(vector.dot(vector))
+
+
 @dataclass(frozen=True)
 class Pose2D:
     """Pose of a frame: position x, y in m and heading theta in rad, in the parent frame."""

@@ -21,7 +21,7 @@ import numpy as np
 
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
-from navstack.geometry import Pose2D, Twist2D, wrap_angle
+from navstack.geometry import Pose2D, Twist2D, norm_xy, wrap_angle
 
 
 class Reference(Protocol):
@@ -143,14 +143,6 @@ def track(desired_w: Pose2D, feedforward_w: Twist2D, pose_w: Pose2D,
     omega = feedforward_w.omega + c.heading_gain_1_s * wrap_angle(desired_w.theta - pose_w.theta)
     omega = float(min(max(omega, -c.max_yaw_rate_rad_s), c.max_yaw_rate_rad_s))   # np.clip
     return Twist2D(float(vx), float(vy), omega).rotated(-pose_w.theta)
-
-
-def norm_xy(x: float, y: float) -> float:
-    """``np.linalg.norm`` of the vector (x, y): the same float. numpy squares it with a BLAS
-    dot (fused multiply-add), so the dot stays in numpy; sqrt rounds alike everywhere."""
-    vector = np.empty(2)
-    vector[0], vector[1] = x, y
-    return math.sqrt(vector.dot(vector))
 
 
 @dataclass(frozen=True)

@@ -40,12 +40,11 @@ from hrc.world.worker import ScriptedWorker, WorkerConfig
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
 from navstack.executive import PHASES, Executive, ExecutiveConfig, Observation
-from navstack.geometry import Pose2D, Twist2D
+from navstack.geometry import Pose2D, Twist2D, norm_xy
 from navstack.map import StaticMap
 from navstack.planning.costmap import Costmap
 from navstack.planning.navigator import Navigator, NavigatorConfig, Obstacles
 from navstack.surface import SpeedChange, SpeedSchedule
-from navstack.tracking import norm_xy
 
 RESTART_GAP_S = 4.0    # s, a stop's ramps (0.5 s down, 3 s up) and a margin
 OUTLINE_SLACK_M = 1e-6  # m, margin of the plain-float car prune, far above its round-off

@@ -5,7 +5,7 @@ import math
 import numpy as np
 
 from navstack.compensation import CompensationConfig, surface_velocity_at_wheels_r
-from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle
+from navstack.geometry import Pose2D, Twist2D, norm_xy, rotate, wrap_angle
 from navstack.kinematics import (
     TwistFromWheels,
     WheelStates,
@@ -17,7 +17,7 @@ from navstack.odometry import RectifiedOdometry
 from navstack.robot import ROB_AT_WORK_3
 from navstack.steering import PDConfig, PDSteering, SpringDamperConfig, SpringDamperSteering
 from navstack.surface import Belt, SpeedSchedule, Surface
-from navstack.tracking import TrackerConfig, norm_xy, track
+from navstack.tracking import TrackerConfig, track
 
 G = ROB_AT_WORK_3
 
