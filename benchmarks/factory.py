@@ -6,9 +6,12 @@ process, on one core, and reports simulated seconds per wall second (and per CPU
 this process, which other jobs on the machine disturb less), overall and per phase of the
 cycle, for each fidelity profile: ``full`` (data/robots/rob_at_work_3.toml, the built-in
 configuration) and ``batch`` (data/robots/rob_at_work_3_batch.toml). Target (issue 5):
-RTF >= 50. ``machine_reference_ms`` times a fixed workload, so that figures from different
-machines can be compared. One core means one: BLAS and OpenCV are held to one thread (their
-pools would otherwise add a second core's work to the wall time's credit). Prints a table and
+RTF >= 50. The numba kernels are compiled (or loaded from their cache) by a warm-up run of
+the batch profile first, whose wall time is reported as ``warmup_s`` and left out of the
+factors: a study pays it once per process. ``machine_reference_ms`` times a fixed workload,
+so that figures from different machines can be compared. One core means one: BLAS and OpenCV
+are held to one thread (their pools would otherwise add a second core's work to the wall
+time's credit). Prints a table and
 one JSON object.
 
     .venv/bin/python benchmarks/factory.py [--profile full|batch|both] [--iterations N]
@@ -36,11 +39,22 @@ PROFILES = {"full": None,
             "batch": Path(__file__).parents[1] / "data" / "robots" / "rob_at_work_3_batch.toml"}
 
 
-def measure(profile: str, iterations: int, goal_b_every: int) -> dict[str, float]:
+def factory_run(profile: str, iterations: int, goal_b_every: int) -> FactoryRun:
     path = PROFILES[profile]
     config = SimulationConfig() if path is None else load_toml(SimulationConfig, path)
-    run = FactoryRun(FactorySpec(iterations=iterations, goal_b_every=goal_b_every),
-                     config, FactoryConfig())
+    return FactoryRun(FactorySpec(iterations=iterations, goal_b_every=goal_b_every),
+                      config, FactoryConfig())
+
+
+def warm_up() -> dict[str, float]:
+    """One batch cycle, untimed in the factors: compiles or loads the numba kernels."""
+    started = time.perf_counter()
+    factory_run("batch", 1, 1).run()
+    return {"warmup_s": time.perf_counter() - started}
+
+
+def measure(profile: str, iterations: int, goal_b_every: int) -> dict[str, float]:
+    run = factory_run(profile, iterations, goal_b_every)
     started, started_cpu = time.perf_counter(), time.process_time()
     run.run()
     wall, cpu = time.perf_counter() - started, time.process_time() - started_cpu
@@ -67,7 +81,7 @@ def main() -> None:
                         help="every K-th iteration also goes to Goal-B (default 0: never)")
     args = parser.parse_args()
     cv2.setNumThreads(1)
-    result = {"machine_reference_ms": machine_reference_ms()}
+    result = {"machine_reference_ms": machine_reference_ms()} | warm_up()
     for profile in PROFILES if args.profile == "both" else (args.profile,):
         result |= measure(profile, args.iterations, args.goal_b_every)
     report(result)
