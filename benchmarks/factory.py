@@ -11,8 +11,7 @@ the batch profile first, whose wall time is reported as ``warmup_s`` and left ou
 factors: a study pays it once per process. ``machine_reference_ms`` times a fixed workload,
 so that figures from different machines can be compared. One core means one: BLAS and OpenCV
 are held to one thread (their pools would otherwise add a second core's work to the wall
-time's credit). Prints a table and
-one JSON object.
+time's credit). Prints a table and one JSON object.
 
     .venv/bin/python benchmarks/factory.py [--profile full|batch|both] [--iterations N]
 """
