@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, Pose2D, rotate
+from navstack.geometry import FloatArray, Pose2D
 from navstack.surface import Surface
 
 
@@ -46,18 +46,21 @@ def surface_velocity_at_wheels_r(surface: Surface, pose_w: Pose2D, wheel_xy_m: A
                                  t_s: float, config: CompensationConfig) -> FloatArray:
     """Surface velocity (m/s, in R) under each wheel's contact patch, ``lookahead_s`` ahead.
 
-    Per-wheel floats (lists are taken as they are), numpy for the two rotations only."""
-    lookahead = config.lookahead_s
-    ahead_r = [(x + vx * lookahead, y + vy * lookahead) for (x, y), (vx, vy)
-               in zip(_floats(wheel_xy_m), _floats(wheel_velocities_r), strict=True)]
-    theta = pose_w.theta
-    centers_w = pose_w.transform(np.array(ahead_r).reshape(-1, 2)).tolist()
-    headings_w = [steer + theta for steer in _floats(steer_rad)]
-    patch_dirs_w = [(math.cos(h), math.sin(h)) for h in headings_w]
+    Per-wheel floats (lists are taken as they are): four wheels, where numpy's per-call cost
+    would exceed the arithmetic."""
+    lookahead, theta = config.lookahead_s, pose_w.theta
+    c, s = math.cos(theta), math.sin(theta)
+    centers_w, patch_dirs_w = [], []
+    for (x, y), (vx, vy), steer in zip(_floats(wheel_xy_m), _floats(wheel_velocities_r),
+                                       _floats(steer_rad), strict=True):
+        ax, ay = x + vx * lookahead, y + vy * lookahead
+        centers_w.append((pose_w.x + c * ax - s * ay, pose_w.y + s * ax + c * ay))
+        patch_dirs_w.append((math.cos(steer + theta), math.sin(steer + theta)))
     v_surf_w = surface.mean_velocities_along(centers_w, patch_dirs_w,
                                              config.contact_patch_length_m,
                                              t_s + lookahead)
-    return rotate(np.array(v_surf_w).reshape(-1, 2), -theta)
+    return np.array([(c * vx + s * vy, c * vy - s * vx) for vx, vy in v_surf_w]
+                    ).reshape(-1, 2)
 
 
 def _floats(values: ArrayLike) -> list:

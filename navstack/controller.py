@@ -56,7 +56,7 @@ class SwerveController:
     """Wheel commands for a body twist, compensated for the surface under each wheel.
 
     The cycle runs on per-wheel float lists (four wheels: numpy's per-call cost would exceed
-    the arithmetic), with numpy only where it rounds otherwise (the rotations, arctan2)."""
+    the arithmetic)."""
 
     def __init__(self, geometry: SwerveGeometry, config: ControllerConfig,
                  surface: Surface | None = None) -> None:
@@ -98,9 +98,8 @@ class SwerveController:
         g = self.geometry
         steer = per_wheel(wheels.steer_rad, len(self._wheel_xy_list))
         targets, v_surf = self._targets_xy(t_s, pose_w, twist_r, steer)
-        steer_target, drive_rate = flip_rule(np.array(targets).reshape(-1, 2), steer,
-                                             self._last_target, g.wheel_radius_m,
-                                             self.config.min_wheel_speed_m_s)
+        steer_target, drive_rate = flip_rule(targets, steer, self._last_target,
+                                             g.wheel_radius_m, self.config.min_wheel_speed_m_s)
         self._last_target = steer_target
         limit = g.max_steer_rate_rad_s
         steer_rate = [min(max(rate, -limit), limit)     # np.clip's floats

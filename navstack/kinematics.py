@@ -97,20 +97,19 @@ def select_setpoints(wheel_velocities_r: ArrayLike, current_steer_rad: ArrayLike
     """
     v = np.asarray(wheel_velocities_r, dtype=float).reshape(-1, 2)
     wheels = len(v)
-    steer, rate = flip_rule(v, per_wheel(current_steer_rad, wheels),
+    steer, rate = flip_rule(v.tolist(), per_wheel(current_steer_rad, wheels),
                             per_wheel(last_target_rad, wheels), wheel_radius_m, min_speed_m_s)
     return WheelSetpoints(np.array(steer), np.array(rate))
 
 
-def flip_rule(wheel_velocities_r: FloatArray, current_rad: list[float], last_rad: list[float],
-              wheel_radius_m: float, min_speed_m_s: float) -> tuple[list[float], list[float]]:
-    """:func:`select_setpoints` on velocities (N, 2) and angles as float lists: (steering
-    angles, drive rates) as float lists, for the controller's cycle."""
-    v = wheel_velocities_r
-    phi = np.arctan2(v[:, 1], v[:, 0]).tolist()      # numpy's arctan2: it rounds unlike math's
+def flip_rule(wheel_velocities_r: list[tuple[float, float]], current_rad: list[float],
+              last_rad: list[float], wheel_radius_m: float, min_speed_m_s: float
+              ) -> tuple[list[float], list[float]]:
+    """:func:`select_setpoints` on velocities and angles as float lists, (x, y) per wheel:
+    (steering angles, drive rates) as float lists, for the controller's cycle."""
     steer, rate = [], []
-    for (vx, vy), phi_i, current, last in zip(v.tolist(), phi, current_rad, last_rad,
-                                              strict=True):
+    for (vx, vy), current, last in zip(wheel_velocities_r, current_rad, last_rad, strict=True):
+        phi_i = math.atan2(vy, vx)
         speed = math.sqrt(vx * vx + vy * vy)
         if speed < min_speed_m_s:
             steer.append(last)

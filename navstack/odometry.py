@@ -31,21 +31,23 @@ class RectifiedOdometry:
     def __init__(self, geometry: SwerveGeometry) -> None:
         self.geometry = geometry
         self._twist_from_wheels = TwistFromWheels(geometry)
-        self._wheel_xy_m = geometry.wheel_xy_m          # a new array per call of the property
+        self._wheel_xy_list = geometry.wheel_xy_m.tolist()
 
     def twist_r(self, wheels: WheelStates, surface: Surface, pose_w: Pose2D,
                 t_s: float) -> Twist2D:
-        points_w = pose_w.transform(self._wheel_xy_m).tolist()
-        v_surf_w = np.array(surface.velocities_at(points_w, t_s)).reshape(-1, 2)
-        v_surf_r = rotate(v_surf_w, -pose_w.theta).tolist()
+        c, s = math.cos(pose_w.theta), math.sin(pose_w.theta)
+        points_w = [(pose_w.x + c * x - s * y, pose_w.y + s * x + c * y)
+                    for x, y in self._wheel_xy_list]
         radius = self.geometry.wheel_radius_m
-        stacked = []        # Eq. 4 per wheel in floats: v_i = rolling + surface, x and y
+        stacked = []        # Eq. 4 per wheel in floats: v_i = rolling + surface (in R), x and y
         for psi, rate, (surf_x, surf_y) in zip(np.asarray(wheels.steer_rad, float).tolist(),
                                                np.asarray(wheels.drive_rate_rad_s,
                                                           float).tolist(),
-                                               v_surf_r, strict=True):
+                                               surface.velocities_at(points_w, t_s),
+                                               strict=True):
             speed = rate * radius
-            stacked += (speed * math.cos(psi) + surf_x, speed * math.sin(psi) + surf_y)
+            stacked += (speed * math.cos(psi) + c * surf_x + s * surf_y,
+                        speed * math.sin(psi) + c * surf_y - s * surf_x)
         return self._twist_from_wheels.from_stacked(stacked)
 
 

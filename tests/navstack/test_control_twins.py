@@ -1,4 +1,5 @@
-"""The controller's float-list fast paths against their former numpy formulas, bit for bit."""
+"""The controller's float-list fast paths against their former numpy formulas: bit for bit,
+or (where the fast path rotates in plain floats) to 1e-12."""
 
 import math
 
@@ -64,7 +65,7 @@ def _edge_surface() -> Surface:
                          speed=SpeedSchedule.constant(0.1)),))
 
 
-def test_surface_velocity_at_wheels_equals_the_former_array_formula():
+def test_surface_velocity_at_wheels_matches_the_array_formula():
     rng = np.random.default_rng(7)
     surface, config = _edge_surface(), CompensationConfig()
     xy = G.wheel_xy_m
@@ -77,11 +78,12 @@ def test_surface_velocity_at_wheels_equals_the_former_array_formula():
                                             config.contact_patch_length_m,
                                             1.0 + config.lookahead_s)
         former = rotate(np.array(v_w).reshape(-1, 2), -pose.theta)
-        assert _same(surface_velocity_at_wheels_r(surface, pose, xy, velocities, steer, 1.0,
-                                                  config), former)
+        assert np.allclose(surface_velocity_at_wheels_r(surface, pose, xy, velocities, steer,
+                                                        1.0, config), former,
+                           rtol=0.0, atol=1e-12)
 
 
-def test_rectified_twist_equals_the_former_array_formula():
+def test_rectified_twist_matches_the_array_formula():
     rng = np.random.default_rng(8)
     surface, odometry, inverse = _edge_surface(), RectifiedOdometry(G), TwistFromWheels(G)
     for _ in range(200):
@@ -91,7 +93,8 @@ def test_rectified_twist_equals_the_former_array_formula():
         v_w = np.array(surface.velocities_at(pose.transform(G.wheel_xy_m).tolist(), 2.0))
         former = inverse.from_velocities(rolling + rotate(v_w.reshape(-1, 2), -pose.theta))
         twist = odometry.twist_r(WheelStates(steer, rates), surface, pose, 2.0)
-        assert (twist.vx, twist.vy, twist.omega) == (former.vx, former.vy, former.omega)
+        assert np.allclose((twist.vx, twist.vy, twist.omega),
+                           (former.vx, former.vy, former.omega), rtol=0.0, atol=1e-12)
 
 
 def test_wheel_velocities_equal_eq1_in_numpy():
