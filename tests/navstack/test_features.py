@@ -12,18 +12,13 @@ from navstack.errors import ConfigError
 from navstack.features import (
     FeatureConfig,
     LineFeature,
-    RunFits,
     _crossover,
-    _numpy_sum,
     clusters,
     extract_features,
     find_corners,
     fit_line,
     intersect,
     line_covariance,
-    merge,
-    refine_breaks,
-    segment_cluster,
     segment_clusters,
     split,
 )
@@ -183,8 +178,12 @@ def test_split_and_merge_find_the_vertices_of_a_polyline():
     vertices = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.5], [4.0, 2.5]])
     points = np.concatenate([np.linspace(vertices[i], vertices[i + 1], 30, endpoint=False)
                              for i in range(3)] + [vertices[-1:]])
-    runs = merge(RunFits(points), split(points, 0.02), 0.02)
-    assert runs == [(0, 30), (30, 60), (60, 90)]
+    assert split(points, 0.02) == [(0, 30), (30, 60), (60, 90)]
+    # merged and refined: each vertex (on both lines) goes to one of them only
+    runs = segment_clusters(points, [(0, 90)], 0.02)
+    assert len(runs) == 3 and runs[0][0] == 0 and runs[-1][1] == 90
+    for (_, end), (start, _), vertex in zip(runs, runs[1:], (30, 60), strict=False):
+        assert start == end + 1 and end in (vertex - 1, vertex)
 
 
 def test_clusters_bridge_short_dropout_gaps_and_break_at_jumps():
@@ -227,16 +226,21 @@ def test_corner_angle_gate_and_short_segments():
 
 
 def test_empty_scan_has_no_features():
-    scan = LaserScan(0.0, 0, -2.0, 0.01, np.full(401, np.nan), 29.5)
-    features = extract_features(scan, LASER.laser_mounts[0])
-    assert features.lines == () and features.corners == ()
+    for returns in (0, 1, 2):                 # no return at all, or too few for a line
+        ranges = np.full(401, np.nan)
+        ranges[200:200 + returns] = 3.0
+        scan = LaserScan(0.0, 0, -2.0, 0.01, ranges, 29.5)
+        features = extract_features(scan, LASER.laser_mounts[0])
+        assert features.lines == () and features.corners == ()
+        parts = clusters(ranges, 0.01, scan.points_r(LASER.laser_mounts[0]), FEATURES)
+        assert [len(p) for p in parts] == ([returns] if returns else [])
 
 
 def test_refine_breaks_leaves_a_three_point_union_alone():
-    # two 2-point runs sharing their middle point: no split keeps >= 2 points on each side
+    # split into two 2-point runs sharing their middle point: no refined break keeps >= 2
+    # points on each side
     points = np.array([[0.0, 1.0], [0.5, 1.0], [0.5, 1.5]])
-    fits = RunFits(points)
-    assert refine_breaks(fits, [(0, 1), (1, 2)]) == [(0, 1), (1, 2)]
+    assert segment_clusters(points, [(0, 2)], 0.05) == [(0, 1), (1, 2)]
 
 
 def _polyline(rng: np.random.Generator, legs: int) -> np.ndarray:
@@ -253,10 +257,10 @@ def test_clusters_are_segmented_together_as_one_by_one():
         parts = [_polyline(rng, int(rng.integers(1, 5))) for _ in range(int(rng.integers(1, 6)))]
         points = np.concatenate(parts)
         bounds = np.cumsum([0, *map(len, parts)])
-        together = segment_clusters(points, np.array(points.T),
-                                    [(a, b - 1) for a, b in itertools.pairwise(bounds)], 0.05)
+        together = segment_clusters(points, [(a, b - 1) for a, b in itertools.pairwise(bounds)],
+                                    0.05)
         one_by_one = [(a + s, a + e) for a, b in itertools.pairwise(bounds)
-                      for s, e in segment_cluster(points[a:b], 0.05)]
+                      for s, e in segment_clusters(points[a:b], [(0, b - a - 1)], 0.05)]
         assert together == one_by_one
 
 
@@ -282,21 +286,6 @@ def test_split_is_the_iterative_end_point_fit():
     for _ in range(60):
         points = _polyline(rng, int(rng.integers(1, 6)))
         assert split(points, 0.05) == _end_point_fit(points, 0.05)
-
-
-def test_merge_test_agrees_with_the_residuals():
-    # the eigenvalue shortcut must only ever answer what the residuals would
-    rng = np.random.default_rng(4)
-    for _ in range(40):
-        points = _polyline(rng, int(rng.integers(1, 4)))
-        fits = RunFits(points)
-        for start, end in rng.integers(0, len(points), size=(20, 2)):
-            start, end = sorted((int(start), int(end)))
-            if end - start < 2:
-                continue
-            alpha, rho = fits.line(start, end)
-            worst = np.abs(points[start:end + 1] @ [math.cos(alpha), math.sin(alpha)] - rho).max()
-            assert fits.fits(start, end, 0.05) == (worst <= 0.05)
 
 
 def test_line_covariance_is_the_sum_over_the_points():
@@ -330,31 +319,22 @@ def test_corner_covariance_is_j_c_jt():
     np.testing.assert_allclose(cov, J @ C @ J.T, rtol=1e-12)
 
 
-def test_numpy_sum_rounds_as_numpy_add_reduce():
-    # the plain-float twin of numpy's pairwise summation must give the same float
-    rng = np.random.default_rng(7)
-    for n in [*range(0, 40), 127, 128, 129, 200, 300, 1000]:
-        values = rng.normal(size=n) * 10.0 ** rng.uniform(-6, 3, size=n)
-        assert _numpy_sum(values.tolist()) == float(np.add.reduce(values))
-
-
-def _crossover_in_numpy(points: np.ndarray, start: int, end: int, line_a, line_b) -> int:
-    """The crossover cost written with numpy arrays, as it was before the plain-float one."""
-    union = points[start:end + 1]
+def _crossover_costs(union: np.ndarray, line_a, line_b) -> np.ndarray:
+    """The crossover cost of each last point k of A, written with numpy arrays."""
     d_a = (union @ [math.cos(line_a[0]), math.sin(line_a[0])] - line_a[1]) ** 2
     d_b = (union @ [math.cos(line_b[0]), math.sin(line_b[0])] - line_b[1]) ** 2
-    cost = d_a.cumsum() + (np.add.reduce(d_b) - d_b.cumsum())
-    return int(cost[1:end - start - 1].argmin()) + 1
+    return d_a.cumsum() + (d_b.sum() - d_b.cumsum())
 
 
-def test_crossover_is_the_numpy_formula():
+def test_crossover_minimises_the_squared_residuals():
     rng = np.random.default_rng(8)
     for _ in range(300):
         points = _polyline(rng, 2)
         end = int(rng.integers(4, len(points)))
         start = int(rng.integers(0, end - 3))
-        fits = RunFits(points)
         middle = (start + end) // 2
-        line_a, line_b = fits.line(start, middle), fits.line(middle, end)
-        assert (_crossover(points, start, end, line_a, line_b)
-                == _crossover_in_numpy(points, start, end, line_a, line_b))
+        line_a, line_b = fit_line(points[start:middle + 1]), fit_line(points[middle:end + 1])
+        k = _crossover(points[start:end + 1], line_a, line_b)
+        cost = _crossover_costs(points[start:end + 1], line_a, line_b)
+        assert 1 <= k <= end - start - 2                # A and B keep >= 2 points each
+        assert cost[k] <= cost[1:end - start - 1].min() + 1e-12
