@@ -1,4 +1,4 @@
-"""Simulated planar laser scanners (SICK S300-like) by vectorised ray casting.
+"""Simulated planar laser scanners (SICK S300-like) by ray casting in a compiled kernel.
 
 Unhelkar et al., "Mobile Robots for Moving-Floor Assembly Lines", IEEE RAM 2018, "Localization
 and Car Tracking": two S300 scanners at diagonally opposite corners of the base, 270 deg,
@@ -16,25 +16,29 @@ product::
 a hit when ``d_i x e_j != 0``, ``t > 0`` and ``0 <= u <= 1``. Against circle (c_m, r_m), with
 ``b = d_i . (c_m - o)`` and ``D = b^2 - |c_m - o|^2 + r_m^2``: a hit at ``t = b - sqrt(D)``
 (or ``b + sqrt(D)`` from inside) when ``D >= 0`` and t > 0. The true range is the nearest hit
-over all segments and circles. Circles are tested against every beam as a (beams x circles)
-array. Segments first go through a broad phase: a segment can only be crossed by the beams
-inside the arc between its endpoint bearings, so the test above runs on the flat list of
-(beam, segment) candidates of all segments at once (one beam of margin per side), and
-``minimum.at`` keeps the nearest hit per beam. In a workstation most segments subtend a few
-degrees, so this is ~5x less work than all beams x all segments (same result).
-The measured range is::
+over all segments and circles.
+
+One compiled kernel (:func:`_fan_ranges`) casts the whole fan: every circle is tested against
+every beam; a segment only against the beams inside the arc between its endpoint bearings
+(:func:`_beam_interval`, one beam of margin per side; the others cannot cross it), which in a
+workstation, where most segments subtend a few degrees, is ~5x less work than all beams x
+all segments (same result). The measured range is::
 
     z_i = max(0, t_i + sigma_r n_i),   n_i ~ N(0, 1)
     z_i = NaN   if t_i > range_max (or no hit),   or with probability p_dropout
 
 Every sweep draws 2 x beams random numbers from the generator passed in (the noise, then the
-dropouts), whatever the scene, so a run is the same for a seed.
+dropouts' uniforms), whatever the scene, so a run is the same for a seed; the kernel
+:func:`_measure` only applies them.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numba import njit
+from numpy.typing import ArrayLike
 
 from navstack.geometry import FloatArray, Pose2D
 from navstack.sensing.laser import LaserConfig, LaserScan
@@ -42,7 +46,7 @@ from navstack.sensing.laser import LaserConfig, LaserScan
 ROBWORK3_LENGTH_M = 1.03
 ROBWORK3_WIDTH_M = 0.57
 _PARALLEL_EPS = 1e-12
-IntArray = NDArray[np.int64]
+_NO_CIRCLES = np.zeros((0, 3))
 
 
 def polygon_segments(vertices_w: ArrayLike, closed: bool = True) -> FloatArray:
@@ -66,67 +70,89 @@ def robot_footprint_segments(pose_w: Pose2D, length_m: float = ROBWORK3_LENGTH_M
     return rectangle_segments(pose_w, length_m, width_m)
 
 
-def _beam_intervals(p_s: FloatArray, q_s: FloatArray, angle_min_rad: float,
-                    increment_rad: float, beams: int) -> tuple[IntArray, IntArray]:
-    """Per segment, first and last beam index (2N,) that can cross it; last < first: none.
-
-    The segment subtends the shorter arc between its endpoint bearings. In units of beams from
-    beam 0 the arc is ``[lo, hi]`` with ``lo`` in ``[0, 2 pi / increment)``; its part past the
-    full circle is the copy ``[lo - n, hi - n]``, n = 2 pi / increment. One beam of margin on
-    each side; the exact test follows.
-    """
-    bearing_p = np.arctan2(p_s[:, 1], p_s[:, 0])
-    bearing_q = np.arctan2(q_s[:, 1], q_s[:, 0])
-    sweep = np.mod(bearing_q - bearing_p + np.pi, 2.0 * np.pi) - np.pi
-    start = np.where(sweep >= 0.0, bearing_p, bearing_q)
-    lo = np.mod(start - angle_min_rad, 2.0 * np.pi) / increment_rad
-    hi = lo + np.abs(sweep) / increment_rad
-    n_circle = 2.0 * np.pi / increment_rad
-    first = np.floor(np.concatenate([lo, lo - n_circle])).astype(np.int64)
-    last = np.ceil(np.concatenate([hi, hi - n_circle])).astype(np.int64)
-    return np.maximum(first, 0), np.minimum(last, beams - 1)
+@njit(cache=True)
+def _beam_interval(px: float, py: float, qx: float, qy: float, angle_min_rad: float,
+                   increment_rad: float) -> tuple[float, float]:
+    """The arc ``[lo, hi]``, in units of beams from beam 0 (lo in [0, 2 pi / increment)),
+    between the bearings of the segment's endpoints p, q (relative to the scanner): the
+    shorter arc. Its part past the full circle is the copy ``[lo - n, hi - n]``,
+    n = 2 pi / increment."""
+    bearing_p, bearing_q = math.atan2(py, px), math.atan2(qy, qx)
+    sweep = (bearing_q - bearing_p + math.pi) % (2.0 * math.pi) - math.pi
+    start = bearing_p if sweep >= 0.0 else bearing_q
+    lo = ((start - angle_min_rad) % (2.0 * math.pi)) / increment_rad
+    return lo, lo + abs(sweep) / increment_rad
 
 
-def _segment_hits(origin_w: FloatArray, dirs_w: FloatArray, angle_min_rad: float,
-                  increment_rad: float, segments_w: FloatArray) -> FloatArray:
-    """Distance along each beam (B,) of a uniform fan to the nearest segment, inf if none."""
-    beams = len(dirs_w)
-    ranges = np.full(beams, np.inf)
-    if len(segments_w) == 0:
-        return ranges
-    starts = segments_w[:, 0, :]
-    p = starts - origin_w                                    # w_j, (N, 2)
-    e = segments_w[:, 1, :] - starts                         # e_j
-    first, last = _beam_intervals(p, p + e, angle_min_rad, increment_rad, beams)
-    counts = np.maximum(last - first + 1, 0)
-    # the candidates' segment columns in one repeat (each segment once per copy of its
-    # interval), w x e of each segment computed once
-    ex, ey, wx, wy = e[:, 0], e[:, 1], p[:, 0], p[:, 1]
-    per_segment = np.array([ex, ey, wx, wy, wx * ey - wy * ex])
-    ex, ey, wx, wy, w_cross_e = np.repeat(np.concatenate([per_segment, per_segment], axis=1),
-                                          counts, axis=1)   # (K,) each
-    beam = np.arange(len(ex)) + np.repeat(first - (np.cumsum(counts) - counts), counts)
-    dx, dy = dirs_w.T.take(beam, axis=1)
-    denom = dx * ey - dy * ex                                # d x e
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = w_cross_e / denom                                # (w x e) / (d x e)
-        u = (wx * dy - wy * dx) / denom                      # (w x d) / (d x e)
-    hit = (np.abs(denom) > _PARALLEL_EPS) & (t > 0.0) & (u >= 0.0) & (u <= 1.0)
-    np.minimum.at(ranges, beam[hit], t[hit])
-    return ranges
+@njit(cache=True)
+def _segment_hits(ranges: FloatArray, ox: float, oy: float, dirs: FloatArray,
+                  angle_min_rad: float, increment_rad: float, segments: FloatArray) -> None:
+    """Lower ranges (B,) to the nearest segment hit along each beam: the exact test of the
+    module docstring on the beams of each segment's arc (and its copy), one beam of margin."""
+    beams = len(ranges)
+    n_circle = 2.0 * math.pi / increment_rad
+    for j in range(len(segments)):
+        wx, wy = segments[j, 0, 0] - ox, segments[j, 0, 1] - oy            # w_j
+        ex, ey = segments[j, 1, 0] - segments[j, 0, 0], segments[j, 1, 1] - segments[j, 0, 1]
+        w_cross_e = wx * ey - wy * ex
+        lo, hi = _beam_interval(wx, wy, wx + ex, wy + ey, angle_min_rad, increment_rad)
+        for shift in (0.0, n_circle):
+            first = max(math.floor(lo - shift), 0)
+            last = min(math.ceil(hi - shift), beams - 1)
+            for i in range(first, last + 1):
+                dx, dy = dirs[i, 0], dirs[i, 1]
+                denom = dx * ey - dy * ex                            # d x e
+                if abs(denom) <= _PARALLEL_EPS:
+                    continue
+                t = w_cross_e / denom                                # (w x e) / (d x e)
+                u = (wx * dy - wy * dx) / denom                      # (w x d) / (d x e)
+                if t > 0.0 and 0.0 <= u <= 1.0 and t < ranges[i]:
+                    ranges[i] = t
 
 
-def _circle_hits(origin_w: FloatArray, dirs_w: FloatArray, circles_w: FloatArray) -> FloatArray:
-    """Distance along each beam (B,) to the nearest circle, inf if none."""
-    if len(circles_w) == 0:
-        return np.full(len(dirs_w), np.inf)
-    w = circles_w[:, :2] - origin_w                          # (M, 2)
-    b = dirs_w @ w.T                                         # (B, M)
-    disc = b * b - (np.einsum("mk,mk->m", w, w) - circles_w[:, 2] ** 2)
-    root = np.sqrt(np.maximum(disc, 0.0))
-    near, far = b - root, b + root
-    t = np.where(near > 0.0, near, far)
-    return np.where((disc >= 0.0) & (t > 0.0), t, np.inf).min(axis=1)
+@njit(cache=True)
+def _circle_hits(ranges: FloatArray, ox: float, oy: float, dirs: FloatArray,
+                 circles: FloatArray) -> None:
+    """Lower ranges (B,) to the nearest circle hit along each beam."""
+    for m in range(len(circles)):
+        wx, wy, r = circles[m, 0] - ox, circles[m, 1] - oy, circles[m, 2]
+        c = wx * wx + wy * wy - r * r                     # |c_m - o|^2 - r_m^2
+        for i in range(len(ranges)):
+            b = dirs[i, 0] * wx + dirs[i, 1] * wy
+            disc = b * b - c
+            if disc < 0.0:
+                continue
+            root = math.sqrt(disc)
+            t = b - root if b - root > 0.0 else b + root
+            if t > 0.0 and t < ranges[i]:
+                ranges[i] = t
+
+
+@njit(cache=True)
+def _fan_ranges(ox: float, oy: float, angle_min_w_rad: float, angle_increment_rad: float,
+                segments: FloatArray, circles: FloatArray, ranges: FloatArray) -> None:
+    """Fill in the true ranges (B,) of the fan against segments (N, 2, 2) and circles (M, 3);
+    inf: no hit."""
+    beams = len(ranges)
+    dirs = np.empty((beams, 2))
+    for i in range(beams):
+        angle = angle_min_w_rad + angle_increment_rad * i
+        dirs[i, 0], dirs[i, 1] = math.cos(angle), math.sin(angle)
+    ranges[:] = np.inf
+    _segment_hits(ranges, ox, oy, dirs, angle_min_w_rad, angle_increment_rad, segments)
+    _circle_hits(ranges, ox, oy, dirs, circles)
+
+
+@njit(cache=True)
+def _measure(ranges: FloatArray, noise: FloatArray, uniform: FloatArray, sigma_m: float,
+             dropout_probability: float, range_max_m: float) -> None:
+    """Turn true ranges t_i into measured ones in place: z_i = max(0, t_i + sigma n_i), NaN
+    beyond range_max (or no hit) or when u_i < p."""
+    for i in range(len(ranges)):
+        if ranges[i] > range_max_m or uniform[i] < dropout_probability:
+            ranges[i] = np.nan
+        else:
+            ranges[i] = max(ranges[i] + sigma_m * noise[i], 0.0)
 
 
 def cast_fan(origin_w: ArrayLike, angle_min_w_rad: float, angle_increment_rad: float,
@@ -135,13 +161,14 @@ def cast_fan(origin_w: ArrayLike, angle_min_w_rad: float, angle_increment_rad: f
 
     Beam i points at ``angle_min_w_rad + i * angle_increment_rad`` in W.
     """
-    o = np.asarray(origin_w, dtype=float)
-    angles = angle_min_w_rad + angle_increment_rad * np.arange(beams)
-    dirs = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-    segs = np.asarray(segments_w, dtype=float).reshape(-1, 2, 2)
-    circles = np.zeros((0, 3)) if circles_w is None else np.asarray(circles_w, float).reshape(-1, 3)
-    return np.minimum(_segment_hits(o, dirs, angle_min_w_rad, angle_increment_rad, segs),
-                      _circle_hits(o, dirs, circles))
+    ox, oy = np.asarray(origin_w, dtype=float).tolist()
+    # fresh C-ordered copies: the kernel is compiled for writable C arrays (a read-only or
+    # strided one would compile, or load, another specialization)
+    segs = np.array(segments_w, dtype=float).reshape(-1, 2, 2)
+    circles = _NO_CIRCLES if circles_w is None else np.array(circles_w, float).reshape(-1, 3)
+    ranges = np.empty(int(beams))
+    _fan_ranges(ox, oy, float(angle_min_w_rad), float(angle_increment_rad), segs, circles, ranges)
+    return ranges
 
 
 class LaserScannerSim:
@@ -160,8 +187,8 @@ class LaserScannerSim:
                     circles_w: ArrayLike | None = None) -> FloatArray:
         """Noise-free ranges (beams,) in m, inf where nothing is hit."""
         c, pose_s = self.config, self.sensor_pose_w(scanner, robot_pose_w)
-        return cast_fan(pose_s.position, pose_s.theta + c.angle_min_rad, c.angle_increment_rad,
-                        c.beams, segments_w, circles_w)
+        return cast_fan((pose_s.x, pose_s.y), pose_s.theta + c.angle_min_rad,
+                        c.angle_increment_rad, c.beams, segments_w, circles_w)
 
     def scan(self, scanner: int, robot_pose_w: Pose2D, t_s: float, segments_w: ArrayLike,
              circles_w: ArrayLike | None = None) -> LaserScan:
@@ -171,12 +198,10 @@ class LaserScannerSim:
         [x, y, radius] in W, m.
         """
         c = self.config
-        true = self.true_ranges(scanner, robot_pose_w, segments_w, circles_w)
+        ranges = self.true_ranges(scanner, robot_pose_w, segments_w, circles_w)
         noise = self._rng.standard_normal(c.beams)
-        dropped = self._rng.random(c.beams) < c.dropout_probability
-        with np.errstate(invalid="ignore"):
-            ranges = np.maximum(true + c.range_noise_m * noise, 0.0)
-        ranges[(true > c.range_max_m) | dropped] = np.nan
+        uniform = self._rng.random(c.beams)
+        _measure(ranges, noise, uniform, c.range_noise_m, c.dropout_probability, c.range_max_m)
         ranges.setflags(write=False)
         return LaserScan(float(t_s), scanner, c.angle_min_rad, c.angle_increment_rad, ranges,
                          c.range_max_m)

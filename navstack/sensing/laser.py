@@ -10,6 +10,9 @@ left). Beam i of a scan points at ``phi_i = angle_min + i * angle_increment`` in
 the range ``r_i``; the point it hit is::
 
     p_S = r_i (cos phi_i, sin phi_i),        p_R = R(yaw_k) p_S + (x_k, y_k)
+                                                 = r_i R(yaw_k) (cos phi_i, sin phi_i) + (x_k, y_k)
+
+(the beams' directions in S and in R are the same for every sweep: each is computed once).
 
 A range is NaN when the beam returned nothing: beyond ``range_max_m``, or a dropout.
 With the default mounts (front-left corner looking +45 deg, back-right corner looking -135 deg)
@@ -28,7 +31,7 @@ import numpy as np
 
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
-from navstack.geometry import FloatArray, Pose2D
+from navstack.geometry import FloatArray, Pose2D, rotate
 
 # Rob@Work 3: S300 front-left and back-right, in R: (x m, y m, yaw rad)
 S300_MOUNTS_R = ((0.45, 0.235, math.radians(45.0)), (-0.45, -0.235, math.radians(-135.0)))
@@ -41,6 +44,16 @@ def _beam_directions(angle_min_rad: float, angle_increment_rad: float,
     sweep of a scanner has the same beams."""
     phi = angle_min_rad + angle_increment_rad * np.arange(n_beams)
     directions = np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    directions.flags.writeable = False
+    return directions
+
+
+@functools.lru_cache(maxsize=16)
+def _beam_directions_r(angle_min_rad: float, angle_increment_rad: float, n_beams: int,
+                       yaw_rad: float) -> FloatArray:
+    """The beams' unit vectors R(yaw) (cos phi_i, sin phi_i) in R of a scanner mounted at yaw,
+    shape (n_beams, 2), read-only."""
+    directions = rotate(_beam_directions(angle_min_rad, angle_increment_rad, n_beams), yaw_rad)
     directions.flags.writeable = False
     return directions
 
@@ -90,7 +103,10 @@ class LaserScan:
 
     def points_r(self, mount: LaserMount) -> FloatArray:
         """Hit points (n_beams, 2) in R, m; NaN rows for beams without a return."""
-        return mount.pose_r.transform(self.points_s())
+        points = self.ranges_m[:, None] * _beam_directions_r(
+            self.angle_min_rad, self.angle_increment_rad, self.n_beams, mount.yaw_rad)
+        points += (mount.x_m, mount.y_m)
+        return points
 
 
 @dataclass(frozen=True)

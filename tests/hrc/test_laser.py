@@ -1,5 +1,5 @@
 """Simulated S300 scanners: exact ranges in a known room, range limit, occlusion, noise,
-dropouts, determinism, and the broad phase against brute-force ray casting."""
+dropouts, determinism, and the kernel (with its broad phase) against brute-force ray casting."""
 
 import math
 
@@ -8,8 +8,6 @@ import pytest
 
 from hrc.world.laser import (
     LaserScannerSim,
-    _beam_intervals,
-    _segment_hits,
     cast_fan,
     polygon_segments,
     rectangle_segments,
@@ -189,35 +187,36 @@ def test_rectangles_and_footprints():
     assert scan.ranges_m[central] == pytest.approx(3.0 - 0.515, abs=1e-9)
 
 
-def _former_segment_hits(origin_w, dirs_w, angle_min_rad, increment_rad, segments_w):
-    """The candidate test as it was written before its columns were gathered in one repeat:
-    the reference twin of ``_segment_hits``, which must give the same floats."""
-    ranges = np.full(len(dirs_w), np.inf)
-    p = segments_w[:, 0, :] - origin_w
-    e = segments_w[:, 1, :] - segments_w[:, 0, :]
-    first, last = _beam_intervals(p, p + e, angle_min_rad, increment_rad, len(dirs_w))
-    counts = np.maximum(last - first + 1, 0)
-    seg = np.repeat(np.tile(np.arange(len(p)), 2), counts)
-    beam = np.arange(counts.sum()) + np.repeat(first - (np.cumsum(counts) - counts), counts)
-    ex, ey, wx, wy = e[:, 0].take(seg), e[:, 1].take(seg), p[:, 0].take(seg), p[:, 1].take(seg)
-    dx, dy = dirs_w[:, 0].take(beam), dirs_w[:, 1].take(beam)
-    denom = dx * ey - dy * ex
+def _all_pairs(origin, angles, segments, circles):
+    """Every beam against every segment and circle at once, in numpy: the reference of the
+    kernel and its broad phase."""
+    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]      # (B, 1, 2)
+    w, e = segments[None, :, 0] - origin, segments[None, :, 1] - segments[None, :, 0]
+    den = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (wx * ey - wy * ex) / denom
-        u = (wx * dy - wy * dx) / denom
-    hit = (np.abs(denom) > 1e-12) & (t > 0.0) & (u >= 0.0) & (u <= 1.0)
-    np.minimum.at(ranges, beam[hit], t[hit])
-    return ranges
+        t = (w[..., 0] * e[..., 1] - w[..., 1] * e[..., 0]) / den
+        u = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / den
+    hit = (np.abs(den) > 1e-12) & (t > 0) & (u >= 0) & (u <= 1)
+    ranges = np.where(hit, t, np.inf).min(axis=1)
+    c = circles[None, :, :2] - origin                                       # (1, M, 2)
+    b = np.sum(d * c, axis=2)
+    disc = b * b - (np.sum(c * c, axis=2) - circles[None, :, 2] ** 2)
+    root = np.sqrt(np.maximum(disc, 0.0))
+    t = np.where(b - root > 0, b - root, b + root)
+    return np.minimum(ranges, np.where((disc >= 0) & (t > 0), t, np.inf).min(axis=1))
 
 
-def test_segment_hits_equal_their_former_twin_bit_for_bit():
+def test_cast_fan_matches_all_pairs_on_random_scenes():
     rng = np.random.default_rng(12)
     for beams, fov_deg in ((181, 270.0), (541, 270.0), (721, 360.0)):
         increment = math.radians(fov_deg) / (beams - 1)
         for _ in range(20):
             segments = rng.uniform(-8.0, 8.0, (int(rng.integers(1, 80)), 2, 2))
+            circles = np.column_stack([rng.uniform(-6.0, 6.0, (3, 2)), rng.uniform(0.1, 1.0, 3)])
             origin, angle_min = rng.uniform(-2.0, 2.0, 2), float(rng.uniform(-4.0, 4.0))
-            angles = angle_min + increment * np.arange(beams)
-            dirs = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-            args = (origin, dirs, angle_min, increment, segments)
-            assert np.array_equal(_segment_hits(*args), _former_segment_hits(*args))
+            fast = cast_fan(origin, angle_min, increment, beams, segments, circles)
+            slow = _all_pairs(origin, angle_min + increment * np.arange(beams), segments,
+                              circles)
+            assert np.array_equal(np.isinf(fast), np.isinf(slow))
+            finite = np.isfinite(slow)
+            np.testing.assert_allclose(fast[finite], slow[finite], rtol=0.0, atol=1e-12)

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from navstack import localization
 from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle
 from navstack.localization import BeltEkf, EkfConfig, canonical_line, lines_of_segments
 from navstack.map import CarLine, FeatureSet, Segment, StaticMap
@@ -129,25 +128,45 @@ def test_known_features_associate_with_their_own_map_feature():
     assert room_corner is not None and not room_corner.moving
 
 
-def _brute_force_line_match(ekf, alpha_rad, rho_m, cov, endpoints_r):
-    """(d^2, moving) of the best mapped line over every row of the table, without the index:
-    the overlap test, the innovation and the gate on each."""
+def _reference_update(x, P, nu, H, R):
+    """The textbook update in numpy: K = P H^T S^-1, x + K nu, Joseph form."""
+    K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+    I_KH = np.eye(4) - K @ H
+    x = x + K @ nu
+    x[2] = wrap_angle(x[2])
+    return x, I_KH @ P @ I_KH.T + K @ R @ K.T
+
+
+def _reference_line_match(ekf, alpha_rad, rho_m, cov, endpoints_r):
+    """(d^2, moving, nu, H) of the best mapped line by a plain search over the map's segments
+    (the static ones, then the nearby cars' at the estimated p_b): the overlap test, the
+    innovation and the gate on each, in numpy."""
     alpha, rho = canonical_line(alpha_rad, rho_m)
-    state = ekf.x.tolist()
-    endpoints_w = localization._endpoints_w(endpoints_r, state)
-    R, P = np.asarray(cov).tolist(), ekf.P.tolist()
+    x, P, R, u = ekf.x, ekf.P, np.asarray(cov), ekf.belt_direction_w
+    ends_w = ekf.pose_w.transform(endpoints_r)
+    margin = ekf.config.overlap_margin_m
+    mapped = [(seg.points, False) for seg in ekf.map.features_w.segments]
+    mapped += [(seg.points + x[3] * u, True) for index in ekf._car_indices()
+               for seg in ekf.map.cars.car_features_w(index, 0.0).segments]
     best = None
-    for row in ekf._mapped_lines().rows:
-        if not row.overlaps(endpoints_w, state[3], ekf.config.overlap_margin_m):
+    for points, moving in mapped:
+        t = (points[1] - points[0]) / np.linalg.norm(points[1] - points[0])
+        along = (ends_w - points[0]) @ t
+        if along.max() < -margin or along.min() > np.linalg.norm(points[1] - points[0]) + margin:
             continue
-        nu, h = localization._line_innovation(row, alpha, rho, state, ekf._belt_direction)
-        d2 = localization._line_d2(nu, h, P, R, ekf.config.gate_chi2)
-        if d2 is not None and (best is None or d2 < best[0]):
-            best = (d2, row.moving)
+        n = np.array([-t[1], t[0]])
+        if n @ points[0] - n @ x[:2] < 0.0:
+            n = -n
+        nu = np.array([wrap_angle(alpha - (math.atan2(n[1], n[0]) - x[2])),
+                       rho - (n @ points[0] - n @ x[:2])])
+        H = np.array([[0.0, 0.0, -1.0, 0.0], [-n[0], -n[1], 0.0, n @ u if moving else 0.0]])
+        d2 = nu @ np.linalg.solve(H @ P @ H.T + R, nu)
+        if d2 < ekf.config.gate_chi2 and (best is None or d2 < best[0]):
+            best = (d2, moving, nu, H)
     return best
 
 
-def test_line_candidates_are_those_a_search_of_every_mapped_line_finds():
+def test_line_updates_match_a_plain_search_and_update():
     rng = np.random.default_rng(6)
     static_map = StaticMap(ROOM, BELT, CARS)
     for _ in range(40):
@@ -157,9 +176,65 @@ def test_line_candidates_are_those_a_search_of_every_mapped_line_finds():
         for segment in segments:
             sigma = np.array([0.005, 0.01]) * rng.uniform(0.5, 20.0)
             measured = _line_measurement(segment, truth, rng, sigma)
-            expected = _brute_force_line_match(ekf, *measured)
+            expected = _reference_line_match(ekf, *measured)
+            x, P = ekf.x, ekf.P
             found = ekf.update_line(*measured)
             assert (found is None) == (expected is None)
             if found is not None:
-                assert (found.d2, found.moving) == expected
+                d2, moving, nu, H = expected
+                assert found.moving == moving and found.d2 == pytest.approx(d2, rel=1e-9)
+                x_ref, P_ref = _reference_update(x, P, nu, H, measured[2])
+                np.testing.assert_allclose(ekf.x, x_ref, rtol=1e-9, atol=1e-12)
+                np.testing.assert_allclose(ekf.P, P_ref, rtol=0, atol=1e-9 * np.abs(P_ref).max())
 
+
+def test_corner_updates_match_a_plain_search_and_update():
+    rng = np.random.default_rng(8)
+    static_map = StaticMap(ROOM, BELT, CARS)
+    for _ in range(40):
+        truth = Pose2D(rng.uniform(-4, 4), rng.uniform(-4, 0), rng.uniform(-math.pi, math.pi))
+        ekf = BeltEkf(static_map, truth, rng.uniform(-0.05, 0.05), EkfConfig())
+        u = ekf.belt_direction_w
+        mapped = [(np.array(c), False) for c in ROOM.corners]
+        mapped += [(np.array(c) + ekf.p_b_m * u, True) for index in ekf._car_indices()
+                   for c in CARS.car_features_w(index, 0.0).corners]
+        corner = mapped[int(rng.integers(len(mapped)))][0]
+        z, R = _corner_measurement(corner, truth, rng, 0.01 * rng.uniform(0.5, 5.0))
+        x, P = ekf.x, ekf.P
+        c, s = math.cos(x[2]), math.sin(x[2])
+        rot_t, d_rot_t = np.array([[c, s], [-s, c]]), np.array([[-s, c], [-c, -s]])
+        candidates = []
+        for c_w, moving in mapped:
+            H = np.column_stack([-rot_t, d_rot_t @ (c_w - x[:2]), rot_t @ u * moving])
+            nu = z - rot_t @ (c_w - x[:2])
+            candidates.append((nu @ np.linalg.solve(H @ P @ H.T + R, nu), moving, nu, H))
+        d2, moving, nu, H = min(candidates, key=lambda candidate: candidate[0])
+        found = ekf.update_corner(z, R)
+        assert (found is None) == (d2 >= ekf.config.gate_chi2)
+        if found is not None:
+            assert found.moving == moving and found.d2 == pytest.approx(d2, rel=1e-9)
+            x_ref, P_ref = _reference_update(x, P, nu, H, R)
+            np.testing.assert_allclose(ekf.x, x_ref, rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(ekf.P, P_ref, rtol=0, atol=1e-9 * np.abs(P_ref).max())
+
+
+def test_prediction_is_eq3_with_its_jacobian():
+    ekf = BeltEkf(StaticMap(ROOM, BELT, CARS), Pose2D(1.0, -2.0, 3.0), 0.2, EkfConfig())
+    first, second = Twist2D(0.3, -0.1, 0.4), Twist2D(0.2, 0.1, -0.3)
+    ekf.predict(0.0, first, 0.08, 0.002)                  # remembers the twist, no motion
+    x, P = ekf.x, ekf.P
+    ekf.predict(0.05, second, 0.1, 0.002)
+    theta = x[2] + 0.025 * (0.4 - 0.3)
+    dp = 0.025 * (rotate(first.linear, x[2]) + rotate(second.linear, theta))
+    np.testing.assert_allclose(ekf.x, [x[0] + dp[0], x[1] + dp[1], wrap_angle(theta),
+                                       x[3] + 0.025 * (0.08 + 0.1)], rtol=1e-12)
+    F = np.eye(4)
+    F[0, 2], F[1, 2] = -dp[1], dp[0]
+    c = ekf.config
+    Q = np.diag([c.velocity_noise_m2_s, c.velocity_noise_m2_s, c.yaw_rate_noise_rad2_s,
+                 c.belt_noise_m2_s + 0.002**2 * 0.05]) * 0.05
+    np.testing.assert_allclose(ekf.P, F @ P @ F.T + Q, rtol=1e-12)
+    truth = Pose2D(1.01, -2.0, 3.0)
+    error = np.array([x - t for x, t in zip(ekf.x, [1.01, -2.0, 3.0, 0.2], strict=True)])
+    error[2] = wrap_angle(error[2])
+    assert ekf.nees(truth, 0.2) == pytest.approx(error @ np.linalg.solve(ekf.P, error), rel=1e-12)
