@@ -156,10 +156,14 @@ def _mul(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 @njit(cache=True)
-def _inverse_2x2(s: FloatArray) -> FloatArray:
-    """S^-1 = [[s11, -s01], [-s10, s00]] / det S."""
-    det = s[0, 0] * s[1, 1] - s[0, 1] * s[1, 0]
-    return np.array([[s[1, 1], -s[0, 1]], [-s[1, 0], s[0, 0]]]) / det
+def _mul_t(a: FloatArray, b: FloatArray) -> FloatArray:
+    """The matrix product a b^T of small matrices."""
+    out = np.zeros((a.shape[0], b.shape[0]))
+    for i in range(a.shape[0]):
+        for j in range(b.shape[0]):
+            for k in range(a.shape[1]):
+                out[i, j] += a[i, k] * b[j, k]
+    return out
 
 
 @njit(cache=True)
@@ -188,13 +192,24 @@ def _d2(nu: FloatArray, H: FloatArray, P: FloatArray, R: FloatArray) -> float:
 def _update(x: FloatArray, P: FloatArray, nu: FloatArray, H: FloatArray, R: FloatArray) -> None:
     """Update x and P in place: S = H P H^T + R, K = P H^T S^-1, x += K nu (theta wrapped)
     and the Joseph form P = (I - K H) P (I - K H)^T + K R K^T."""
-    PHt = _mul(P, H.T)
-    K = _mul(PHt, _inverse_2x2(_mul(H, PHt) + R))
-    for i in range(DOF):
+    s00, s01 = _hph(H, P, 0, 0) + R[0, 0], _hph(H, P, 0, 1) + R[0, 1]
+    s10, s11 = _hph(H, P, 1, 0) + R[1, 0], _hph(H, P, 1, 1) + R[1, 1]
+    det = s00 * s11 - s01 * s10
+    PHt = _mul_t(P, H)
+    K = np.empty((DOF, 2))
+    for i in range(DOF):            # P H^T S^-1, S^-1 = [[s11, -s01], [-s10, s00]] / det S
+        K[i, 0] = (PHt[i, 0] * s11 - PHt[i, 1] * s10) / det
+        K[i, 1] = (PHt[i, 1] * s00 - PHt[i, 0] * s01) / det
         x[i] += K[i, 0] * nu[0] + K[i, 1] * nu[1]
     x[2] = _wrap(x[2])
-    I_KH = np.eye(DOF) - _mul(K, H)
-    P[:] = _mul(_mul(I_KH, P), I_KH.T) + _mul(_mul(K, R), K.T)
+    I_KH = _mul(K, H)
+    for i in range(DOF):
+        for j in range(DOF):
+            I_KH[i, j] = (1.0 if i == j else 0.0) - I_KH[i, j]
+    joseph, noise = _mul_t(_mul(I_KH, P), I_KH), _mul_t(_mul(K, R), K)
+    for i in range(DOF):
+        for j in range(DOF):
+            P[i, j] = joseph[i, j] + noise[i, j]
 
 
 @njit(cache=True)
@@ -244,17 +259,16 @@ def _line_update(x: FloatArray, P: FloatArray, lines: FloatArray, alpha_rad: flo
         ends_w[k, 0], ends_w[k, 1] = ax * c - ay * s + x[0], ax * s + ay * c + x[1]
     nu, H = np.empty(2), np.zeros((2, DOF))
     H[0, 2] = -1.0
-    best, best_d2, best_nu, best_H = -1, gate_chi2, nu.copy(), H.copy()
+    best, best_d2 = -1, gate_chi2
     for k in range(len(lines)):
-        if not _overlaps(lines, k, ends_w, x[3], margin_m):
-            continue
-        _line_model(lines, k, alpha, rho, x, ux, uy, nu, H)
-        d2 = _d2(nu, H, P, R)
-        if d2 < best_d2:
-            best, best_d2 = k, d2
-            best_nu[:], best_H[:] = nu, H
+        if _overlaps(lines, k, ends_w, x[3], margin_m):
+            _line_model(lines, k, alpha, rho, x, ux, uy, nu, H)
+            d2 = _d2(nu, H, P, R)
+            if d2 < best_d2:
+                best, best_d2 = k, d2
     if best >= 0:
-        _update(x, P, best_nu, best_H, R)
+        _line_model(lines, best, alpha, rho, x, ux, uy, nu, H)
+        _update(x, P, nu, H, R)
     return best, best_d2
 
 
@@ -284,16 +298,16 @@ def _corner_update(x: FloatArray, P: FloatArray, corners: FloatArray, z: FloatAr
     """(row, d^2) of the mapped corner with the smallest d^2 to a corner measured in R, if
     inside the gate, and x, P updated with it in place; row -1 (x, P unchanged) if none."""
     nu, H = np.empty(2), np.empty((2, DOF))
-    best, best_d2, best_nu, best_H = -1, np.inf, nu.copy(), H.copy()
+    best, best_d2 = -1, np.inf
     for k in range(len(corners)):
         _corner_model(corners, k, z, x, ux, uy, nu, H)
         d2 = _d2(nu, H, P, R)
         if d2 < best_d2:
             best, best_d2 = k, d2
-            best_nu[:], best_H[:] = nu, H
     if best < 0 or not best_d2 < gate_chi2:
         return -1, best_d2
-    _update(x, P, best_nu, best_H, R)
+    _corner_model(corners, best, z, x, ux, uy, nu, H)
+    _update(x, P, nu, H, R)
     return best, best_d2
 
 
@@ -304,7 +318,9 @@ def _predict(x: FloatArray, P: FloatArray, dt: float, previous: tuple[float, flo
     """Eq. 3 from twists (vx, vy, omega, v_b) in R at k-1 and k, on x and P in place.
 
     F = I but for d p_k / d theta = perp dp (both rotations depend on theta, theta_new =
-    theta + const; perp = [[0, -1], [1, 0]]); Q = diag(q) dt.
+    theta + const; perp = [[0, -1], [1, 0]]), i.e. F = I + f e_theta^T with
+    f = (-dp_y, dp_x, 0, 0), so F P F^T = P + f P_theta. + P_.theta f^T + P_thth f f^T
+    (P_theta. the theta row of P, P_.theta its theta column); Q = diag(q) dt.
     """
     theta = x[2]
     theta_new = theta + 0.5 * dt * (previous[2] + current[2])
@@ -315,10 +331,11 @@ def _predict(x: FloatArray, P: FloatArray, dt: float, previous: tuple[float, flo
     dp_x, dp_y = half_dt * (prev_x + new_x), half_dt * (prev_y + new_y)
     x[0], x[1], x[2] = x[0] + dp_x, x[1] + dp_y, _wrap(theta_new)
     x[3] += 0.5 * dt * (previous[3] + current[3])
-    F = np.eye(DOF)
-    F[0, 2], F[1, 2] = -dp_y, dp_x
-    P[:] = _mul(_mul(F, P), F.T)
+    f = (-dp_y, dp_x, 0.0, 0.0)
+    row, column = P[2, :].copy(), P[:, 2].copy()
     for i in range(DOF):
+        for j in range(DOF):
+            P[i, j] += f[i] * row[j] + column[i] * f[j] + f[i] * f[j] * row[2]
         P[i, i] += q[i] * dt
 
 
@@ -328,7 +345,10 @@ def _solve(A: FloatArray, b: FloatArray) -> FloatArray:
     n = len(b)
     M, v = A.copy(), b.copy()
     for col in range(n):
-        pivot = col + np.argmax(np.abs(M[col:, col]))
+        pivot = col
+        for r in range(col + 1, n):
+            if abs(M[r, col]) > abs(M[pivot, col]):
+                pivot = r
         for j in range(n):
             M[col, j], M[pivot, j] = M[pivot, j], M[col, j]
         v[col], v[pivot] = v[pivot], v[col]
