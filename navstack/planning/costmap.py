@@ -20,8 +20,9 @@ with the *clearance* c(x), the distance from x to the nearest lethal cell::
 
     cost = 1 on the dilated set,   c_max exp(-k c)  for 0 < c <= r_inflation - r_inscribed
 
-The clearance field c (m, bilinear between cell centres) is what the Elastic Band sizes its
-bubbles with: how far the robot's centre can move from x before its footprint touches anything.
+The clearance field c (m, bilinear between cell centres, :func:`bilinear_at`) is what the
+Elastic Band sizes its bubbles with: how far the robot's centre can move from x before its
+footprint touches anything.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 from scipy import ndimage
 
@@ -91,6 +93,17 @@ class Costmap:
     def cost(self, value: np.ndarray) -> None:
         self._cost = value
 
+    @property
+    def clearance_grid(self) -> FloatArray:
+        """The clearance layer as :meth:`clearance_at` interpolates it: 1e3 m in place of the
+        inf of a map without a lethal cell (inf is not interpolable)."""
+        return self._finite_clearance
+
+    @property
+    def frame(self) -> tuple[float, float, float]:
+        """(x0, y0, s): the grid's origin and cell size in m, as the kernels take them."""
+        return float(self.origin_m[0]), float(self.origin_m[1]), self.config.resolution_m
+
     def cell_of(self, point_m: ArrayLike) -> tuple[int, int]:
         j, i = np.floor((np.asarray(point_m, float) - self.origin_m) / self.config.resolution_m)
         return int(i), int(j)
@@ -110,40 +123,18 @@ class Costmap:
 
     def mark_points(self, points_m: ArrayLike) -> None:
         """Mark the cells holding these points (N, 2) as obstacles."""
-        ij, inside = self.cells_of(points_m)
-        self.occupied[ij[inside, 0], ij[inside, 1]] = True
+        _mark_points(self.occupied, _points(points_m), *self.frame)
 
     def mark_discs(self, points_m: ArrayLike, radius_m: float) -> None:
-        """Mark every cell whose centre is within ``radius_m`` of one of the points."""
-        ij, inside = self.cells_of(points_m)
-        if not inside.any():
-            return
-        r = int(radius_m / self.config.resolution_m)
-        window = self._window_around(ij[inside], r)
-        seeds = np.zeros(self.occupied[window].shape, dtype=bool)
-        seeds[ij[inside, 0] - window[0].start, ij[inside, 1] - window[1].start] = True
-        self.occupied[window] |= ndimage.binary_dilation(seeds, structure=_disc(r))
-
-    def _window_around(self, cells: np.ndarray, reach: int) -> tuple[slice, slice]:
-        """The part of the grid within ``reach`` cells of the cells (N, 2): dilating seeds
-        there, rather than on the whole grid, marks the same cells (a disc of ``reach``
-        cells round a seed never leaves it) at the cost of the seeds' extent only."""
-        lower = np.maximum(cells.min(axis=0) - reach, 0)
-        upper = np.minimum(cells.max(axis=0) + reach + 1, self.shape)
-        return slice(int(lower[0]), int(upper[0])), slice(int(lower[1]), int(upper[1]))
+        """Mark every cell whose centre is within ``radius_m`` of one of the points (on the
+        map): the seed cells dilated by a disc of ``int(radius_m / s)`` cells."""
+        radius_cells = int(radius_m / self.config.resolution_m)
+        _mark_discs(self.occupied, _points(points_m), *self.frame, radius_cells)
 
     def mark_segments(self, segments_m: ArrayLike) -> None:
         """Mark the cells along line segments (N, 2, 2) as obstacles (sampled at half a cell)."""
-        segments = np.asarray(segments_m, float).reshape(-1, 2, 2)
-        if not len(segments):
-            return
-        a, d = segments[:, 0], segments[:, 1] - segments[:, 0]
-        steps = np.maximum(2, np.ceil(np.hypot(d[:, 0], d[:, 1])
-                                      / (0.5 * self.config.resolution_m)).astype(int) + 1)
-        owner = np.repeat(np.arange(len(segments)), steps)
-        start = np.cumsum(steps) - steps
-        fraction = (np.arange(len(owner)) - start[owner]) / (steps[owner] - 1)
-        self.mark_points(a[owner] + fraction[:, None] * d[owner])
+        segments = np.ascontiguousarray(segments_m, dtype=float).reshape(-1, 2, 2)
+        _mark_segments(self.occupied, segments, *self.frame)
 
     def mark_polygons(self, polygons_m: ArrayLike) -> None:
         """Mark the cells whose centres lie inside convex polygons (M, K, 2), counter-clockwise,
@@ -151,36 +142,7 @@ class Costmap:
         polygons = np.asarray(polygons_m, float).reshape(-1, *np.shape(polygons_m)[-2:])
         if not np.isfinite(polygons).all():
             raise ValueError("polygons_m: expected finite corners, got NaN or inf")
-        polygons = polygons[self._reaches_map(polygons)]
-        self.mark_segments(np.stack([polygons, np.roll(polygons, -1, axis=1)], axis=2))
-        for poly in polygons:
-            self._fill_convex(poly)
-
-    def _fill_convex(self, poly: FloatArray) -> None:
-        """Mark the cells of the polygon's bounding box whose centres are on the inner side
-        of every edge. The centres' x depends on the column only and y on the row only, so
-        each edge's cross product is formed from a column of y and a row of x (the same
-        floats as from the (rows, columns, 2) grid of centres)."""
-        last = np.array(self.shape) - 1
-        lower = np.array(self.cell_of(poly.min(axis=0))).clip(0, last)
-        upper = np.array(self.cell_of(poly.max(axis=0))).clip(0, last)
-        cell_m = self.config.resolution_m
-        x = self.origin_m[0] + (np.arange(lower[1], upper[1] + 1) + 0.5) * cell_m
-        y = self.origin_m[1] + (np.arange(lower[0], upper[0] + 1) + 0.5) * cell_m
-        inside = np.ones((len(y), len(x)), dtype=bool)
-        for (px, py), (ex, ey) in zip(poly, np.roll(poly, -1, axis=0) - poly, strict=True):
-            inside &= ex * (y[:, None] - py) - ey * (x[None, :] - px) >= 0.0
-        self.occupied[lower[0]:upper[0] + 1, lower[1]:upper[1] + 1] |= inside
-
-    def _reaches_map(self, polygons: FloatArray) -> np.ndarray:
-        """Which polygons (M, K, 2) have a bounding box within a cell of the map. The others
-        mark nothing (no cell centre lies inside them, their outlines fall off the grid), so
-        they need not be rasterised: the cars far along the line from a rolling window."""
-        cell_m = self.config.resolution_m
-        lower = self.origin_m - cell_m
-        upper = self.origin_m + (np.array(self.shape[::-1]) + 1) * cell_m
-        return ((polygons.max(axis=1) >= lower).all(axis=1)
-                & (polygons.min(axis=1) <= upper).all(axis=1))
+        _mark_polygons(self.occupied, np.ascontiguousarray(polygons), *self.frame)
 
     def inflate(self, footprint_r: ArrayLike | None = None, heading_rad: float = 0.0) -> None:
         """Recompute the layers from the occupied cells (the inflation laws above; the cost
@@ -197,43 +159,199 @@ class Costmap:
         if lethal.any():
             self._finite_clearance = self.clearance        # distances to a cell: finite
         else:
-            self.clearance = np.full(self.shape, math.inf)
             self._finite_clearance = np.full(self.shape, 1e3)
         self._lethal, self._cost = lethal, None
 
     def clearance_at(self, points_m: ArrayLike) -> FloatArray:
         """The clearance field (m) at points (N, 2) in W, bilinear between cell centres;
         0 outside the map (the map's edge is as far as the robot may go)."""
-        points = np.asarray(points_m, float).reshape(-1, 2)
-        ji = (points - self.origin_m) / self.config.resolution_m - 0.5
-        # (row, column) coordinates as a view and the output given: what scipy would build
-        # itself (a stacked copy, a zeroed array) costs more than interpolating a band's probes
-        return ndimage.map_coordinates(self._finite_clearance, ji[:, ::-1].T, order=1,
-                                       mode="constant", cval=0.0, output=np.empty(len(ji)))
+        return _clearance_at(self.clearance_grid, _points(points_m), *self.frame)
 
     def lethal(self, cell: tuple[int, int]) -> bool:
         return bool(self.cost[cell] >= LETHAL)
 
 
-_EXACT_SQUARES_CELLS = 1400   # grid sides below this keep every d^2 < 4e6: float32 roots invert
+def _points(points_m: ArrayLike) -> FloatArray:
+    return np.ascontiguousarray(points_m, dtype=float).reshape(-1, 2)
+
+
+# ---------------------------------------------------------------------- rasterising kernels
+
+@njit(cache=True)
+def _mark(occupied: np.ndarray, x: float, y: float, x0: float, y0: float, s: float) -> None:
+    """Mark the cell holding the point (x, y), if it is on the map (NaN is not)."""
+    u, v = (y - y0) / s, (x - x0) / s                  # the cell is (floor u, floor v)
+    if 0.0 <= u < occupied.shape[0] and 0.0 <= v < occupied.shape[1]:
+        occupied[int(u), int(v)] = True
+
+
+@njit(cache=True)
+def _mark_points(occupied: np.ndarray, points: FloatArray, x0: float, y0: float,
+                 s: float) -> None:
+    for k in range(len(points)):
+        _mark(occupied, points[k, 0], points[k, 1], x0, y0, s)
+
+
+@njit(cache=True)
+def _mark_discs(occupied: np.ndarray, points: FloatArray, x0: float, y0: float, s: float,
+                r: int) -> None:
+    """Every cell (i + di, j + dj), di^2 + dj^2 <= r^2, around the cell (i, j) of a point."""
+    rows, cols = occupied.shape
+    for k in range(len(points)):
+        u, v = (points[k, 1] - y0) / s, (points[k, 0] - x0) / s
+        if not (0.0 <= u < rows and 0.0 <= v < cols):
+            continue
+        i, j = int(u), int(v)
+        for di in range(-r, r + 1):
+            for dj in range(-r, r + 1):
+                if di * di + dj * dj <= r * r and 0 <= i + di < rows and 0 <= j + dj < cols:
+                    occupied[i + di, j + dj] = True
+
+
+@njit(cache=True)
+def _mark_segment(occupied: np.ndarray, ax: float, ay: float, bx: float, by: float,
+                  x0: float, y0: float, s: float) -> None:
+    """The cells of n >= 2 points a + k/(n-1) (b - a), k = 0..n-1, at most half a cell apart."""
+    dx, dy = bx - ax, by - ay
+    n = max(2, math.ceil(math.hypot(dx, dy) / (0.5 * s)) + 1)
+    for k in range(n):
+        t = k / (n - 1)
+        _mark(occupied, ax + t * dx, ay + t * dy, x0, y0, s)
+
+
+@njit(cache=True)
+def _mark_segments(occupied: np.ndarray, segments: FloatArray, x0: float, y0: float,
+                   s: float) -> None:
+    for k in range(len(segments)):
+        a, b = segments[k, 0], segments[k, 1]
+        _mark_segment(occupied, a[0], a[1], b[0], b[1], x0, y0, s)
+
+
+@njit(cache=True)
+def _inside(poly: FloatArray, x: float, y: float) -> bool:
+    """(x, y) is on the inner side of every edge e = p_{k+1} - p_k of a counter-clockwise
+    polygon: e_x (y - p_y) - e_y (x - p_x) >= 0."""
+    corners = len(poly)
+    for k in range(corners):
+        a, b = poly[k], poly[(k + 1) % corners]
+        if (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]) < 0.0:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _mark_polygons(occupied: np.ndarray, polygons: FloatArray, x0: float, y0: float,
+                   s: float) -> None:
+    """Each polygon's outline, and the cells of its bounding box whose centres are
+    :func:`_inside` it. Each edge's test is monotone in x (so is every rounding in it), so
+    along a row the inside centres are one run, found from both ends of the box. Polygons
+    whose box is more than a cell off the map mark nothing and are skipped."""
+    rows, cols = occupied.shape
+    for poly in polygons:
+        lo_x, lo_y = poly[:, 0].min(), poly[:, 1].min()
+        hi_x, hi_y = poly[:, 0].max(), poly[:, 1].max()
+        if (hi_x < x0 - s or hi_y < y0 - s
+                or lo_x > x0 + (cols + 1) * s or lo_y > y0 + (rows + 1) * s):
+            continue
+        for k in range(len(poly)):
+            a, b = poly[k], poly[(k + 1) % len(poly)]
+            _mark_segment(occupied, a[0], a[1], b[0], b[1], x0, y0, s)
+        i0 = min(max(math.floor((lo_y - y0) / s), 0), rows - 1)
+        i1 = min(max(math.floor((hi_y - y0) / s), 0), rows - 1)
+        j0 = min(max(math.floor((lo_x - x0) / s), 0), cols - 1)
+        j1 = min(max(math.floor((hi_x - x0) / s), 0), cols - 1)
+        for i in range(i0, i1 + 1):
+            y = y0 + (i + 0.5) * s
+            first, last = j0, j1
+            while first <= j1 and not _inside(poly, x0 + (first + 0.5) * s, y):
+                first += 1
+            while last >= first and not _inside(poly, x0 + (last + 0.5) * s, y):
+                last -= 1
+            occupied[i, first:last + 1] = True
+
+
+# ---------------------------------------------------------------------- the clearance field
+
+@njit(cache=True)
+def bilinear_at(grid: FloatArray, x: float, y: float, x0: float, y0: float, s: float) -> float:
+    """The grid's values (at the cell centres) interpolated bilinearly at (x, y) in m; 0 beyond
+    the outermost centres (as ``scipy.ndimage.map_coordinates(order=1, mode="constant")``)."""
+    u, v = (y - y0) / s - 0.5, (x - x0) / s - 0.5            # (row, column) coordinates
+    rows, cols = grid.shape
+    if not (0.0 <= u <= rows - 1 and 0.0 <= v <= cols - 1):
+        return 0.0
+    i, j = min(int(u), max(rows - 2, 0)), min(int(v), max(cols - 2, 0))
+    fu, fv = u - i, v - j
+    i1, j1 = min(i + 1, rows - 1), min(j + 1, cols - 1)
+    return ((1.0 - fu) * ((1.0 - fv) * grid[i, j] + fv * grid[i, j1])
+            + fu * ((1.0 - fv) * grid[i1, j] + fv * grid[i1, j1]))
+
+
+@njit(cache=True)
+def _clearance_at(grid: FloatArray, points: FloatArray, x0: float, y0: float,
+                  s: float) -> FloatArray:
+    out = np.empty(len(points))
+    for k in range(len(points)):
+        out[k] = bilinear_at(grid, points[k, 0], points[k, 1], x0, y0, s)
+    return out
 
 
 def distance_cells(free: np.ndarray) -> FloatArray:
-    """``scipy.ndimage.distance_transform_edt(free)``: for every cell, the Euclidean distance
-    (in cells) to the nearest False cell, 0 on those; the same floats, twice as fast.
+    """For every cell, the Euclidean distance (in cells) to the nearest False cell, 0 on those
+    and inf everywhere when there is none. Exact: the root of the integer d^2 = di^2 + dj^2,
+    the floats of ``scipy.ndimage.distance_transform_edt``."""
+    free = np.ascontiguousarray(free, dtype=bool)
+    if free.all():
+        return np.full(free.shape, math.inf)
+    return _distance_cells(free)
 
-    OpenCV's exact transform (Felzenszwalb & Huttenlocher, ``DIST_MASK_PRECISE``) finds the
-    nearest False cell; it returns the distance as a float32, the root of the integer
-    d^2 = di^2 + dj^2. With d^2 < 4e6 the float32's square rounds back to d^2 exactly, and
-    sqrt(d^2) in float64 is the float scipy returns (it takes the root of the same integer).
-    Grids with no False cell (scipy then measures to a cell off the grid) or too large for
-    that go to scipy."""
-    if (not free.size or max(free.shape) >= _EXACT_SQUARES_CELLS or free.all()):
-        return ndimage.distance_transform_edt(free)
-    root = cv2.distanceTransform(np.ascontiguousarray(free, dtype=np.uint8), cv2.DIST_L2,
-                                 cv2.DIST_MASK_PRECISE)
-    return np.sqrt(np.rint(root.astype(np.float64) ** 2))
 
+@njit(cache=True)
+def _distance_cells(free: np.ndarray) -> FloatArray:
+    """Felzenszwalb & Huttenlocher, "Distance transforms of sampled functions" (2012), in
+    integers. 1: g(i, j), the distance along column j to the nearest False cell (rows + cols,
+    farther than any cell, where the column has none). 2: along each row the distance is the
+    lower envelope of the parabolas f_k(j) = (j - k)^2 + g(i, k)^2; parabola q meets the
+    envelope's last one, r, at z = num / den, num = f_q + q^2 - f_r - r^2, den = 2 (q - r) > 0,
+    and intersections are compared by cross-multiplying (no division, no rounding)."""
+    rows, cols = free.shape
+    g = np.empty((rows, cols), dtype=np.int64)
+    for j in range(cols):
+        g[0, j] = rows + cols if free[0, j] else 0
+    for i in range(1, rows):
+        for j in range(cols):
+            g[i, j] = g[i - 1, j] + 1 if free[i, j] else 0
+    for i in range(rows - 2, -1, -1):
+        for j in range(cols):
+            g[i, j] = min(g[i, j], g[i + 1, j] + 1)
+    distance = np.empty((rows, cols))
+    f = np.empty(cols, dtype=np.int64)        # g(i, k)^2 along the row
+    v = np.empty(cols, dtype=np.int64)        # the envelope's parabolas, left to right
+    zn = np.empty(cols, dtype=np.int64)       # where each begins: zn[k] / zd[k]
+    zd = np.empty(cols, dtype=np.int64)
+    for i in range(rows):
+        for k in range(cols):
+            f[k] = g[i, k] * g[i, k]
+        k, v[0] = 0, 0
+        for q in range(1, cols):
+            while True:                       # drop the parabolas that q hides
+                r = v[k]
+                num, den = f[q] + q * q - f[r] - r * r, 2 * (q - r)
+                if k == 0 or num * zd[k] > zn[k] * den:
+                    break
+                k -= 1
+            k += 1
+            v[k], zn[k], zd[k] = q, num, den
+        last, k = k, 0
+        for j in range(cols):
+            while k < last and zn[k + 1] < j * zd[k + 1]:
+                k += 1
+            r = v[k]
+            distance[i, j] = math.sqrt((j - r) * (j - r) + f[r])
+    return distance
+
+
+# ---------------------------------------------------------------------- footprint inflation
 
 def footprint_dilation(occupied: np.ndarray, footprint_r: ArrayLike, heading_rad: float,
                        cell_m: float) -> np.ndarray:
@@ -275,12 +393,3 @@ def footprint_cells(footprint_r: tuple[tuple[float, float], ...], heading_rad: f
     inside = (cross / np.linalg.norm(edges, axis=1) >= -0.5 * cell_m).all(axis=-1)
     inside.flags.writeable = False
     return inside
-
-
-@functools.lru_cache(maxsize=16)
-def _disc(radius_cells: int) -> np.ndarray:
-    """The cells (read-only) whose centres are within ``radius_cells`` of the middle one."""
-    di, dj = np.mgrid[-radius_cells:radius_cells + 1, -radius_cells:radius_cells + 1]
-    disc = di**2 + dj**2 <= radius_cells * radius_cells
-    disc.flags.writeable = False
-    return disc

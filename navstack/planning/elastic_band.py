@@ -49,7 +49,9 @@ robot is within ``goal_tolerance_m`` of the goal or the band is infeasible.
 A band that is not connected at the start of an iteration (a sparse global plan, a goal
 that jumped) is filled in first, so no force acts across a gap the clearance field has not
 seen. Cost: one call of the clearance field per iteration (the bubbles and their four gradient
-points together), one for the final radii and one per insertion pass, if any.
+points together), one for the final radii and one per insertion pass, if any; the forces, the
+overlap tests, insertion, removal and the command are compiled loops (numba) over the (N, 2)
+bubble centres.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
@@ -69,7 +72,6 @@ ClearanceField = Callable[[FloatArray], FloatArray]
 """points (N, 2) in W (m) -> clearance (N,) in m of the robot centre; <= 0 in collision."""
 
 MAX_INSERTION_PASSES = 12   # each pass halves every gap that is too long: 2^12 splits at most
-_PROBE_OFFSETS = np.array([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 _TINY_M = 1e-12
 
 
@@ -118,53 +120,6 @@ class BandCommand:
     arrived: bool                    # within goal_tolerance_m of the goal
 
 
-def _norms(vectors: FloatArray) -> FloatArray:
-    return np.hypot(vectors[:, 0], vectors[:, 1])
-
-
-def _unit(vectors: FloatArray) -> FloatArray:
-    """Rows scaled to length 1; zero rows stay zero."""
-    return vectors / np.maximum(_norms(vectors), _TINY_M)[:, None]
-
-
-def _point(xy: ArrayLike, name: str) -> FloatArray:
-    p = np.asarray(xy, dtype=float).reshape(-1)
-    if p.shape != (2,) or not np.isfinite(p).all():
-        raise ValueError(f"{name}: expected a finite point (x, y) in m, got {xy!r}")
-    return p
-
-
-def _field(clearance: ClearanceField, points: FloatArray) -> FloatArray:
-    """The field at points (N, 2); +inf (no obstacle in range) stays, NaN counts as blocked."""
-    rho = np.asarray(clearance(points), dtype=float).reshape(-1)
-    if rho.shape != (len(points),):
-        raise ValueError(f"clearance field: expected {len(points)} values, got {rho.shape}")
-    return np.where(np.isnan(rho), 0.0, rho)
-
-
-def closest_segment(polyline: FloatArray, point: FloatArray) -> int:
-    """Index s of the segment polyline[s] -> polyline[s + 1] nearest to point."""
-    a, ab = polyline[:-1], polyline[1:] - polyline[:-1]
-    length2 = np.einsum("ij,ij->i", ab, ab)
-    along = np.einsum("ij,ij->i", point - a, ab) / np.maximum(length2, _TINY_M)
-    t = np.minimum(np.maximum(along, 0.0), 1.0)          # np.clip's floats, at less cost
-    return int(np.argmin(np.sum((a + t[:, None] * ab - point) ** 2, axis=1)))
-
-
-def pin_ends(bubbles: FloatArray, robot: FloatArray, goal: FloatArray) -> FloatArray:
-    """The band from the robot to the goal: bubbles behind the robot's projection are dropped."""
-    s = closest_segment(bubbles, robot)
-    return np.vstack([robot, bubbles[s + 1:-1], goal])
-
-
-def point_at_arc(bubbles: FloatArray, arc_m: FloatArray, s_m: float) -> FloatArray:
-    """The point at arc length s_m along the band (arc_m: cumulative lengths, arc_m[0] = 0)."""
-    k = min(max(int(np.searchsorted(arc_m, s_m, side="right")) - 1, 0), len(bubbles) - 2)
-    seg = arc_m[k + 1] - arc_m[k]
-    t = 0.0 if seg <= _TINY_M else min(max((s_m - arc_m[k]) / seg, 0.0), 1.0)
-    return bubbles[k] + t * (bubbles[k + 1] - bubbles[k])
-
-
 class ElasticBand:
     """Elastic Band local planner: a global plan in, a velocity in W out, every control cycle."""
 
@@ -172,7 +127,6 @@ class ElasticBand:
         self.config = config
         self._bubbles = np.empty((0, 2))
         self._clearance = np.empty(0)
-        self._probe_steps = config.gradient_step_m * _PROBE_OFFSETS[:, None, :]
 
     def reset(self, path_w: ArrayLike) -> None:
         """Start from a global plan, (N >= 2, 2) waypoints in W: first the robot, last the goal.
@@ -188,22 +142,22 @@ class ElasticBand:
     def update(self, robot_xy_m: ArrayLike, goal_xy_m: ArrayLike,
                clearance: ClearanceField) -> BandCommand:
         """Pin the ends, deform the band, keep it connected and turn it into a command."""
+        cfg = self.config
         robot, goal = _point(robot_xy_m, "robot_xy_m"), _point(goal_xy_m, "goal_xy_m")
         if len(self._bubbles) < 2:
             self._bubbles = np.array([robot, goal])
         bubbles = pin_ends(self._bubbles, robot, goal)
-        for _ in range(self.config.iterations):
+        for _ in range(cfg.iterations):
             rho = self._probe(bubbles, clearance)
-            segment = bubbles[1:] - bubbles[:-1]
-            gap = _norms(segment)
-            if not (gap <= self._reach(rho[0, :-1], rho[0, 1:])).all():
-                bubbles, _ = self._insert(bubbles, rho[0], clearance)
-                rho = self._probe(bubbles, clearance)
-                segment = bubbles[1:] - bubbles[:-1]
-                gap = _norms(segment)
-            bubbles = self._move(bubbles, rho, segment, gap)
+            filled, _ = self._insert(bubbles, rho[0], clearance)
+            if len(filled) > len(bubbles):
+                bubbles, rho = filled, self._probe(filled, clearance)
+            bubbles = _move(bubbles, rho, cfg.contraction_gain, cfg.repulsion_gain,
+                            cfg.influence_distance_m, cfg.gradient_step_m, cfg.min_bubble_m,
+                            cfg.max_bubble_m, cfg.step_fraction)
         bubbles, rho_b = self._insert(bubbles, _field(clearance, bubbles), clearance)
-        self._bubbles, self._clearance = self._remove(bubbles, rho_b)
+        keep = _kept(bubbles, rho_b, cfg.overlap, cfg.max_bubble_m)
+        self._bubbles, self._clearance = bubbles[keep], rho_b[keep]
         return self._command(robot, goal)
 
     def carry(self, displacement_m: ArrayLike) -> None:
@@ -224,96 +178,184 @@ class ElasticBand:
 
     @property
     def length_m(self) -> float:
-        return float(_norms(self._bubbles[1:] - self._bubbles[:-1]).sum())
+        segment = self._bubbles[1:] - self._bubbles[:-1]
+        return float(np.hypot(segment[:, 0], segment[:, 1]).sum())
 
     def _probe(self, bubbles: FloatArray, clearance: ClearanceField) -> FloatArray:
         """(5, N) clearance at the bubbles and at their +x, -x, +y, -y neighbours: one call."""
-        probes = bubbles + self._probe_steps
-        return _field(clearance, probes.reshape(-1, 2)).reshape(len(_PROBE_OFFSETS), -1)
-
-    def _move(self, bubbles: FloatArray, rho: FloatArray, segment: FloatArray,
-              gap: FloatArray) -> FloatArray:
-        """One force iteration: every interior bubble moves, the ends stay. ``segment`` and
-        ``gap``: the neighbour differences b_{i+1} - b_i and their lengths."""
-        if len(bubbles) < 3:
-            return bubbles
-        cfg = self.config
-        rho = rho[:, 1:-1]
-        with np.errstate(invalid="ignore"):          # inf - inf where no obstacle is in range
-            difference = rho[1::2] - rho[2::2]        # rows: rho(+x) - rho(-x), rho(+y) - rho(-y)
-        difference[~np.isfinite(difference)] = 0.0
-        grad = difference.T
-        push = (cfg.repulsion_gain / (2.0 * cfg.gradient_step_m)
-                * np.maximum(cfg.influence_distance_m - rho[0], 0.0))
-        along = segment / np.maximum(gap, _TINY_M)[:, None]
-        force = cfg.contraction_gain * (along[1:] - along[:-1]) + push[:, None] * grad
-        tangent = _unit(segment[1:] + segment[:-1])
-        force -= np.einsum("ij,ij->i", force, tangent)[:, None] * tangent
-        size = np.minimum(np.maximum(rho[0], cfg.min_bubble_m), cfg.max_bubble_m)
-        scale = cfg.step_fraction * size / np.maximum(1.0, _norms(force))
-        moved = bubbles.copy()
-        moved[1:-1] += scale[:, None] * force
-        return moved
-
-    def _reach(self, rho_a: FloatArray, rho_b: FloatArray) -> FloatArray:
-        """o (r_a + r_b): how far apart two bubbles may be and still overlap."""
-        r_max = self.config.max_bubble_m
-        return self.config.overlap * (np.minimum(rho_a, r_max) + np.minimum(rho_b, r_max))
-
-    def _overlapping(self, a: FloatArray, b: FloatArray, rho_a: FloatArray,
-                     rho_b: FloatArray) -> FloatArray:
-        return _norms(b - a) <= self._reach(rho_a, rho_b)
+        probes = _probe_points(bubbles, self.config.gradient_step_m)
+        return _field(clearance, probes).reshape(5, -1)
 
     def _insert(self, bubbles: FloatArray, rho: FloatArray,
                 clearance: ClearanceField) -> tuple[FloatArray, FloatArray]:
         """Midpoints into every gap that does not overlap, one clearance call per pass."""
+        cfg = self.config
         for _ in range(MAX_INSERTION_PASSES):
-            gap = _norms(bubbles[1:] - bubbles[:-1])
-            split = ~(gap <= self._reach(rho[:-1], rho[1:]))
-            split &= gap > self.config.min_bubble_m
-            if not split.any():
+            at = _gaps_to_split(bubbles, rho, cfg.overlap, cfg.max_bubble_m, cfg.min_bubble_m)
+            if not len(at):
                 break
-            at = np.flatnonzero(split)
             mid = 0.5 * (bubbles[at] + bubbles[at + 1])
             bubbles = np.insert(bubbles, at + 1, mid, axis=0)
             rho = np.insert(rho, at + 1, _field(clearance, mid))
         return bubbles, rho
 
-    def _remove(self, bubbles: FloatArray, rho: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Drop each bubble whose kept predecessor already overlaps its successor."""
-        if len(bubbles) < 3 or not self._overlapping(bubbles[:-2], bubbles[2:],
-                                                     rho[:-2], rho[2:]).any():
-            return bubbles, rho
-        o, r_max = self.config.overlap, self.config.max_bubble_m
-        xy, r = bubbles.tolist(), np.minimum(rho, r_max).tolist()
-        keep = [0]
-        for i in range(1, len(xy) - 1):
-            p, n = keep[-1], i + 1
-            if math.dist(xy[p], xy[n]) > o * (r[p] + r[n]):
-                keep.append(i)
-        keep.append(len(xy) - 1)
-        return bubbles[keep], rho[keep]
-
     def _command(self, robot: FloatArray, goal: FloatArray) -> BandCommand:
         cfg = self.config
-        bubbles, rho = self._bubbles, self._clearance
-        gap = _norms(bubbles[1:] - bubbles[:-1])
-        arc = np.concatenate([[0.0], np.cumsum(gap)])
-        feasible = bool((gap <= self._reach(rho[:-1], rho[1:])).all()
-                        and rho.min() >= cfg.min_bubble_m)
-        arrived = bool(math.dist(goal, robot) <= cfg.goal_tolerance_m)
-        aim = point_at_arc(bubbles, arc, min(max(rho[0], 0.0), cfg.max_bubble_m)) - robot
-        norm = math.hypot(aim[0], aim[1])
-        speed = 0.0 if arrived or not feasible or norm <= _TINY_M else self._speed_m_s(arc, rho)
-        vx, vy = (speed / norm) * aim if speed > 0.0 else (0.0, 0.0)
-        return BandCommand((float(vx), float(vy)), float(arc[-1]), float(rho.min()), feasible,
-                           arrived)
+        arrived = math.dist(goal, robot) <= cfg.goal_tolerance_m
+        vx, vy, length_m, feasible = _velocity(
+            self._bubbles, self._clearance, arrived, cfg.overlap, cfg.min_bubble_m,
+            cfg.max_bubble_m, cfg.max_speed_m_s, cfg.max_accel_m_s2, cfg.slowdown_clearance_m)
+        return BandCommand((vx, vy), length_m, float(self._clearance.min()), feasible, arrived)
 
-    def _speed_m_s(self, arc: FloatArray, rho: FloatArray) -> float:
-        """min(v_max, braking to the goal, slow-down for the clearance within braking distance)."""
-        cfg = self.config
-        braking_m = cfg.max_speed_m_s**2 / (2.0 * cfg.max_accel_m_s2)
-        ramp = ((float(rho[arc <= braking_m].min()) - cfg.min_bubble_m)
-                / (cfg.slowdown_clearance_m - cfg.min_bubble_m))
-        return min(cfg.max_speed_m_s, math.sqrt(2.0 * cfg.max_accel_m_s2 * float(arc[-1])),
-                   cfg.max_speed_m_s * min(max(ramp, 0.0), 1.0))
+
+def _point(xy: ArrayLike, name: str) -> FloatArray:
+    p = np.asarray(xy, dtype=float).reshape(-1)
+    if p.shape != (2,) or not (math.isfinite(p[0]) and math.isfinite(p[1])):
+        raise ValueError(f"{name}: expected a finite point (x, y) in m, got {xy!r}")
+    return p
+
+
+def _field(clearance: ClearanceField, points: FloatArray) -> FloatArray:
+    """The field at points (N, 2); +inf (no obstacle in range) stays, NaN counts as blocked."""
+    rho = np.asarray(clearance(points), dtype=float).reshape(-1)
+    if rho.shape != (len(points),):
+        raise ValueError(f"clearance field: expected {len(points)} values, got {rho.shape}")
+    return np.where(np.isnan(rho), 0.0, rho)
+
+
+# ---------------------------------------------------------------------- kernels
+
+@njit(cache=True)
+def pin_ends(bubbles: FloatArray, robot: FloatArray, goal: FloatArray) -> FloatArray:
+    """The band from the robot to the goal: bubbles behind the robot's projection are dropped."""
+    s = closest_segment(bubbles, robot)
+    band = np.empty((len(bubbles) - s, 2))
+    band[0], band[1:-1], band[-1] = robot, bubbles[s + 1:-1], goal
+    return band
+
+
+@njit(cache=True)
+def closest_segment(polyline: FloatArray, point: FloatArray) -> int:
+    """Index s of the segment polyline[s] -> polyline[s + 1] nearest to point (the first of
+    equally near ones)."""
+    best, nearest = 0, np.inf
+    for k in range(len(polyline) - 1):
+        ax, ay = polyline[k, 0], polyline[k, 1]
+        ex, ey = polyline[k + 1, 0] - ax, polyline[k + 1, 1] - ay
+        along = ((point[0] - ax) * ex + (point[1] - ay) * ey) / max(ex * ex + ey * ey, _TINY_M)
+        t = min(max(along, 0.0), 1.0)
+        dx, dy = ax + t * ex - point[0], ay + t * ey - point[1]
+        if dx * dx + dy * dy < nearest:
+            best, nearest = k, dx * dx + dy * dy
+    return best
+
+
+@njit(cache=True)
+def _probe_points(bubbles: FloatArray, h: float) -> FloatArray:
+    """(5 N, 2): the bubbles, then b + h e_x, b - h e_x, b + h e_y, b - h e_y."""
+    n = len(bubbles)
+    probes = np.empty((5 * n, 2))
+    for k, (dx, dy) in enumerate(((0.0, 0.0), (h, 0.0), (-h, 0.0), (0.0, h), (0.0, -h))):
+        for i in range(n):
+            probes[k * n + i, 0] = bubbles[i, 0] + dx
+            probes[k * n + i, 1] = bubbles[i, 1] + dy
+    return probes
+
+
+@njit(cache=True)
+def _pairs(bubbles: FloatArray, rho: FloatArray, o: float,
+           r_max: float) -> tuple[FloatArray, np.ndarray]:
+    """The neighbours' gaps |b_i - b_{i+1}| (N - 1,) and whether they overlap,
+    gap <= o (r_i + r_{i+1})."""
+    gap = np.empty(len(bubbles) - 1)
+    overlaps = np.empty(len(bubbles) - 1, dtype=np.bool_)
+    for i in range(len(bubbles) - 1):
+        gap[i] = math.hypot(bubbles[i + 1, 0] - bubbles[i, 0], bubbles[i + 1, 1] - bubbles[i, 1])
+        overlaps[i] = gap[i] <= o * (min(rho[i], r_max) + min(rho[i + 1], r_max))
+    return gap, overlaps
+
+
+@njit(cache=True)
+def _gaps_to_split(bubbles: FloatArray, rho: FloatArray, o: float, r_max: float,
+                   r_min: float) -> np.ndarray:
+    """The pairs i, i + 1 to bisect: those that do not overlap and are more than r_min apart."""
+    gap, overlaps = _pairs(bubbles, rho, o, r_max)
+    return np.flatnonzero(~overlaps & (gap > r_min))
+
+
+@njit(cache=True)
+def _move(bubbles: FloatArray, rho: FloatArray, k_c: float, k_r: float, rho_0: float,
+          h: float, r_min: float, r_max: float, s: float) -> FloatArray:
+    """One force iteration: every interior bubble moves by f_c + f_r less its tangential part,
+    the ends stay. rho (5, N): the field at the bubbles and at b + h e_x, b - h e_x, b + h e_y,
+    b - h e_y. A gradient term that is not finite (inf - inf, no obstacle in range) is 0."""
+    moved = bubbles.copy()
+    for i in range(1, len(bubbles) - 1):
+        prev_x, prev_y = bubbles[i, 0] - bubbles[i - 1, 0], bubbles[i, 1] - bubbles[i - 1, 1]
+        next_x, next_y = bubbles[i + 1, 0] - bubbles[i, 0], bubbles[i + 1, 1] - bubbles[i, 1]
+        prev_n = max(math.hypot(prev_x, prev_y), _TINY_M)
+        next_n = max(math.hypot(next_x, next_y), _TINY_M)
+        grad_x, grad_y = rho[1, i] - rho[2, i], rho[3, i] - rho[4, i]     # 2h grad rho
+        grad_x = grad_x if math.isfinite(grad_x) else 0.0
+        grad_y = grad_y if math.isfinite(grad_y) else 0.0
+        push = k_r / (2.0 * h) * max(rho_0 - rho[0, i], 0.0)
+        fx = k_c * (next_x / next_n - prev_x / prev_n) + push * grad_x
+        fy = k_c * (next_y / next_n - prev_y / prev_n) + push * grad_y
+        tx, ty = next_x + prev_x, next_y + prev_y                          # b_{i+1} - b_{i-1}
+        t_n = max(math.hypot(tx, ty), _TINY_M)
+        tx, ty = tx / t_n, ty / t_n
+        along = fx * tx + fy * ty
+        fx, fy = fx - along * tx, fy - along * ty
+        size = min(max(rho[0, i], r_min), r_max)
+        scale = s * size / max(1.0, math.hypot(fx, fy))
+        moved[i, 0] += scale * fx
+        moved[i, 1] += scale * fy
+    return moved
+
+
+@njit(cache=True)
+def _kept(bubbles: FloatArray, rho: FloatArray, o: float, r_max: float) -> np.ndarray:
+    """The bubbles left after dropping each one whose kept predecessor p already overlaps its
+    successor n, |b_p - b_n| <= o (r_p + r_n)."""
+    keep = np.zeros(len(bubbles), dtype=np.int64)
+    kept = 1
+    for i in range(1, len(bubbles) - 1):
+        p, n = keep[kept - 1], i + 1
+        gap = math.hypot(bubbles[n, 0] - bubbles[p, 0], bubbles[n, 1] - bubbles[p, 1])
+        if gap > o * (min(rho[p], r_max) + min(rho[n], r_max)):
+            keep[kept] = i
+            kept += 1
+    keep[kept] = len(bubbles) - 1
+    return keep[:kept + 1]
+
+
+@njit(cache=True)
+def _velocity(bubbles: FloatArray, rho: FloatArray, halt: bool, o: float, r_min: float,
+              r_max: float, v_max: float, a_max: float,
+              rho_slow: float) -> tuple[float, float, float, bool]:
+    """(v_x, v_y, band length d, feasible): towards the point at arc length r_0 along the band,
+    at the speed of the module docstring; 0 when halted or infeasible."""
+    gap, overlaps = _pairs(bubbles, rho, o, r_max)
+    arc = np.zeros(len(bubbles))
+    arc[1:] = np.cumsum(gap)
+    feasible = overlaps.all() and rho.min() >= r_min
+    aim = point_at_arc(bubbles, arc, min(max(rho[0], 0.0), r_max)) - bubbles[0]
+    norm = math.hypot(aim[0], aim[1])
+    if halt or not feasible or norm <= _TINY_M:
+        return 0.0, 0.0, arc[-1], feasible
+    braking_m = v_max**2 / (2.0 * a_max)
+    rho_ahead = rho[arc <= braking_m].min()
+    ramp = (rho_ahead - r_min) / (rho_slow - r_min)
+    speed = min(v_max, math.sqrt(2.0 * a_max * arc[-1]), v_max * min(max(ramp, 0.0), 1.0))
+    if speed <= 0.0:
+        return 0.0, 0.0, arc[-1], feasible
+    return speed / norm * aim[0], speed / norm * aim[1], arc[-1], feasible
+
+
+@njit(cache=True)
+def point_at_arc(bubbles: FloatArray, arc_m: FloatArray, s_m: float) -> FloatArray:
+    """The point at arc length s_m along the band (arc_m: cumulative lengths, arc_m[0] = 0)."""
+    k = min(max(np.searchsorted(arc_m, s_m, side="right") - 1, 0), len(bubbles) - 2)
+    seg = arc_m[k + 1] - arc_m[k]
+    t = 0.0 if seg <= _TINY_M else min(max((s_m - arc_m[k]) / seg, 0.0), 1.0)
+    return bubbles[k] + t * (bubbles[k + 1] - bubbles[k])

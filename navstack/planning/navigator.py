@@ -23,23 +23,25 @@ with the car, and obstacles riding the belt stand still in that frame.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 from scipy import ndimage
 
 from navstack.config import StrictConfig, param
 from navstack.errors import PlanningError
 from navstack.geometry import FloatArray
-from navstack.planning.costmap import Costmap, CostmapConfig
+from navstack.planning.costmap import Costmap, CostmapConfig, bilinear_at
 from navstack.planning.elastic_band import BandCommand, ElasticBand, ElasticBandConfig
 from navstack.planning.global_planner import GlobalPlannerConfig, make_global_planner
 from navstack.planning.moving_goal import interception_time_s
 
 FloorDisplacement = Callable[[FloatArray], FloatArray]   # points (N, 2) -> (N, 2) m in W
-_SLACK_M = 1e-6     # m, margin of the bounding-box prune, far above its round-off
+_SLACK_M = 1e-6     # m, margin of the bounding-box test of the cars, far above its round-off
 
 
 @dataclass(frozen=True)
@@ -83,7 +85,8 @@ class Navigator:
         self.local_map: Costmap | None = None
         self.path_w: FloatArray = np.zeros((0, 2))
         self.obstacles = Obstacles()          # the newest obstacles sensed
-        self._window_inner_m = (np.zeros(2), np.zeros(2))   # the local window less 0.5 m
+        self._world: tuple = ()       # the global map's clearance grid and frame (m)
+        self._window: tuple = ()      # the local window's grid, frame and inner bounds (m)
         reach = 2 * round(config.explained_within_m / config.costmap.resolution_m) + 1
         self._static_known = ndimage.maximum_filter(static.occupied, size=reach,
                                                     mode="constant", cval=False)
@@ -106,22 +109,17 @@ class Navigator:
         """The laser returns farther than ``explained_within_m`` from the static map and
         from every car: people, carts - what the robot keeps ``person_padding_m`` more
         clearance from. Returns beyond the static map count as explained."""
-        ij, inside = self.static.cells_of(points)
-        unexplained = inside.copy()
-        unexplained[inside] = ~self._static_known[ij[inside, 0], ij[inside, 1]]
-        if len(cars_w) and unexplained.any():
-            reach_m = self.config.explained_within_m
-            cars = np.asarray(cars_w, float)
-            cars = cars[boxes_near(cars, points[unexplained], reach_m + _SLACK_M)]
-            if len(cars):
-                near = polygons_distance_m(cars, points[unexplained]) <= reach_m
-                unexplained[np.flatnonzero(unexplained)[near]] = False
+        cars = np.ascontiguousarray(cars_w, dtype=float).reshape(-1, *np.shape(cars_w)[-2:])
+        unexplained = _unexplained(np.ascontiguousarray(points, dtype=float),
+                                   self._static_known, *self.static.frame, cars,
+                                   self.config.explained_within_m)
         return points[unexplained]
 
     def build_global(self, obstacles: Obstacles, robot_xy: ArrayLike) -> Costmap:
         costmap = Costmap(tuple(self.static.origin_m), self.static.shape, self.config.costmap)
         costmap.occupied = self.static.occupied.copy()
         self.global_map = self._layered(costmap, obstacles, np.asarray(robot_xy, float))
+        self._world = (costmap.clearance_grid, *costmap.frame)
         return self.global_map
 
     def build_local(self, obstacles: Obstacles, robot_xy: ArrayLike) -> Costmap:
@@ -143,26 +141,19 @@ class Navigator:
                           self.config.costmap)
         costmap.occupied = occupied
         self.local_map = self._layered(costmap, obstacles, robot)
-        lower = costmap.origin_m + 0.5
-        upper = costmap.origin_m + np.array(costmap.shape[::-1]) * cell_m - 0.5
-        self._window_inner_m = (lower, upper)
+        x0, y0, _ = costmap.frame
+        width_m, height_m = costmap.shape[1] * cell_m, costmap.shape[0] * cell_m
+        self._window = (costmap.clearance_grid, *costmap.frame, x0 + 0.5, y0 + 0.5,
+                        x0 + width_m - 0.5, y0 + height_m - 0.5)
         return self.local_map
 
     def clearance_m(self, points_w: FloatArray) -> FloatArray:
         """The local window's clearance, the global map's beyond its edge (0.5 m margin)."""
-        points = np.asarray(points_w, float).reshape(-1, 2)
         assert self.global_map is not None
-        local = self.local_map
-        if local is None:
+        points = np.ascontiguousarray(points_w, dtype=float).reshape(-1, 2)
+        if self.local_map is None:
             return self.global_map.clearance_at(points)
-        lower, upper = self._window_inner_m
-        inside = ((points >= lower) & (points <= upper)).all(axis=1)
-        if inside.all():
-            return local.clearance_at(points)
-        out = self.global_map.clearance_at(points)
-        if inside.any():
-            out[inside] = local.clearance_at(points[inside])
-        return out
+        return _window_clearance(points, *self._window, *self._world)
 
     # ------------------------------------------------------------------ planning
 
@@ -213,21 +204,74 @@ class Navigator:
         return velocity, command
 
 
-def boxes_near(polygons_w: FloatArray, points_w: FloatArray, reach_m: float) -> np.ndarray:
-    """Which polygons (M, K, 2) have a bounding box within ``reach_m`` (per axis) of the
-    points' (N, 2) bounding box. A point is no nearer to a polygon's edges than to its box,
-    so the others are farther than ``reach_m`` from every point: leaving them out of
-    :func:`polygons_distance_m` changes none of the distances up to ``reach_m``."""
-    lower, upper = points_w.min(axis=0) - reach_m, points_w.max(axis=0) + reach_m
-    return ((polygons_w.max(axis=1) >= lower) & (polygons_w.min(axis=1) <= upper)).all(axis=1)
-
-
 def polygons_distance_m(polygons_w: FloatArray, points_w: FloatArray) -> FloatArray:
     """Distance (N,) from each point to the nearest edge of any polygon (M, K, 2)."""
-    a = np.asarray(polygons_w, float).reshape(-1, 2)                       # (E, 2) edge starts
-    b = np.roll(np.asarray(polygons_w, float), -1, axis=1).reshape(-1, 2)  # edge ends
-    ab = b - a
-    rel = points_w[:, None, :] - a[None]                                   # (N, E, 2)
-    t = np.clip(np.einsum("nek,ek->ne", rel, ab) / np.einsum("ek,ek->e", ab, ab), 0.0, 1.0)
-    gap = rel - t[..., None] * ab
-    return np.sqrt(np.einsum("nek,nek->ne", gap, gap)).min(axis=1)
+    polygons = np.ascontiguousarray(polygons_w, dtype=float)
+    return _polygons_distance_m(polygons.reshape(-1, *polygons.shape[-2:]),
+                                np.ascontiguousarray(points_w, dtype=float).reshape(-1, 2))
+
+
+# ---------------------------------------------------------------------- kernels
+
+@njit(cache=True)
+def _polygons_distance_m(polygons: FloatArray, points: FloatArray) -> FloatArray:
+    out = np.full(len(points), np.inf)
+    for n in range(len(points)):
+        for poly in polygons:
+            out[n] = min(out[n], _edges_distance(points[n, 0], points[n, 1], poly))
+    return out
+
+
+@njit(cache=True)
+def _edges_distance(px: float, py: float, poly: FloatArray) -> float:
+    """|p - (a + t (b - a))|, t = clip((p - a).(b - a) / |b - a|^2, 0, 1), least over the
+    edges a -> b of the polygon (K, 2)."""
+    nearest = np.inf
+    for k in range(len(poly)):
+        ax, ay = poly[k, 0], poly[k, 1]
+        ex, ey = poly[(k + 1) % len(poly), 0] - ax, poly[(k + 1) % len(poly), 1] - ay
+        t = min(max(((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+        nearest = min(nearest, math.hypot(px - ax - t * ex, py - ay - t * ey))
+    return nearest
+
+
+@njit(cache=True)
+def _unexplained(points: FloatArray, known: np.ndarray, x0: float, y0: float, s: float,
+                 cars: FloatArray, reach_m: float) -> np.ndarray:
+    """Which points are on the map, in a cell not ``known`` (within reach of the static map)
+    and farther than ``reach_m`` from every car. A car is measured only if its bounding box,
+    grown by ``reach_m`` and a slack far above the round-off, holds the point: a point is no
+    nearer to a polygon's edges than to its box."""
+    lower, upper = np.empty((len(cars), 2)), np.empty((len(cars), 2))
+    for m in range(len(cars)):
+        for axis in range(2):
+            lower[m, axis] = cars[m, :, axis].min() - reach_m - _SLACK_M
+            upper[m, axis] = cars[m, :, axis].max() + reach_m + _SLACK_M
+    out = np.zeros(len(points), dtype=np.bool_)
+    for n in range(len(points)):
+        px, py = points[n, 0], points[n, 1]
+        u, v = (py - y0) / s, (px - x0) / s
+        if not (0.0 <= u < known.shape[0] and 0.0 <= v < known.shape[1]) or known[int(u), int(v)]:
+            continue
+        out[n] = True
+        for m in range(len(cars)):
+            if (lower[m, 0] <= px <= upper[m, 0] and lower[m, 1] <= py <= upper[m, 1]
+                    and _edges_distance(px, py, cars[m]) <= reach_m):
+                out[n] = False
+                break
+    return out
+
+
+@njit(cache=True)
+def _window_clearance(points: FloatArray, local: FloatArray, lx0: float, ly0: float, ls: float,
+                      lower_x: float, lower_y: float, upper_x: float, upper_y: float,
+                      world: FloatArray, gx0: float, gy0: float, gs: float) -> FloatArray:
+    """:func:`bilinear_at` the local grid inside [lower, upper], at the global one beyond."""
+    out = np.empty(len(points))
+    for k in range(len(points)):
+        x, y = points[k, 0], points[k, 1]
+        if lower_x <= x <= upper_x and lower_y <= y <= upper_y:
+            out[k] = bilinear_at(local, x, y, lx0, ly0, ls)
+        else:
+            out[k] = bilinear_at(world, x, y, gx0, gy0, gs)
+    return out

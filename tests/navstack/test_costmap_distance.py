@@ -1,11 +1,22 @@
-"""costmap.distance_cells against scipy.ndimage.distance_transform_edt, which it stands in
-for: the same floats, bit for bit, on random and blocky grids and at the edge cases."""
+"""costmap.distance_cells against scipy.ndimage.distance_transform_edt: the same floats, bit
+for bit, on random and blocky grids and at the edge cases; with no blocked cell at all the
+distance is inf (scipy would measure to a cell off the grid)."""
+
+import math
 
 import numpy as np
 import pytest
 from scipy import ndimage
 
 from navstack.planning.costmap import distance_cells, footprint_dilation
+
+
+def _assert_as_scipy(free: np.ndarray) -> None:
+    if free.all():
+        assert distance_cells(free).shape == free.shape
+        assert (distance_cells(free) == math.inf).all()
+    else:
+        assert np.array_equal(distance_cells(free), ndimage.distance_transform_edt(free))
 
 
 @pytest.mark.parametrize("seed", range(30))
@@ -16,8 +27,7 @@ def test_same_floats_as_scipy(seed):
         blocked = rng.random((rows, cols)) < rng.choice([0.0005, 0.01, 0.1, 0.5, 0.95])
         if rng.random() < 0.5:          # blobs and rectangles, as dilated footprints make
             blocked = ndimage.maximum_filter(blocked, size=tuple(rng.integers(1, 15, 2)))
-        free = ~blocked
-        assert np.array_equal(distance_cells(free), ndimage.distance_transform_edt(free))
+        _assert_as_scipy(~blocked)
 
 
 def test_a_factory_like_window_is_exact():
@@ -30,8 +40,16 @@ def test_a_factory_like_window_is_exact():
         assert np.array_equal(distance_cells(free), ndimage.distance_transform_edt(free))
 
 
+def test_one_blocked_cell_in_a_large_grid():
+    free = np.ones((1500, 40), bool)
+    free[1499, 0] = False
+    _assert_as_scipy(free)
+    assert distance_cells(free)[0, 39] == math.hypot(1499, 39)
+
+
 @pytest.mark.parametrize("free", [np.ones((4, 5), bool), np.zeros((4, 5), bool),
                                   np.ones((0, 3), bool), np.ones((1, 1), bool),
-                                  np.array([[True, False, True, True]])])
-def test_edge_cases_as_scipy(free):
-    assert np.array_equal(distance_cells(free), ndimage.distance_transform_edt(free))
+                                  np.array([[True, False, True, True]]),
+                                  np.array([[True], [True], [False]])])
+def test_edge_cases(free):
+    _assert_as_scipy(free)

@@ -1,6 +1,7 @@
-"""The costmap's and the navigator's shortcuts (cropped dilation, pruned polygons and cars,
-cached footprint cells, sliced window) give the very cells and floats of the plain versions,
-which are kept here as references."""
+"""The costmap's and the navigator's kernels and shortcuts (discs stamped round their seeds,
+polygons skipped off the map and filled by runs, cached footprint cells, sliced window, the
+distances to the cars) give the cells and floats of the plain versions, kept here as
+references."""
 
 from __future__ import annotations
 
@@ -21,7 +22,6 @@ from navstack.planning.navigator import (
     Navigator,
     NavigatorConfig,
     Obstacles,
-    boxes_near,
     polygons_distance_m,
 )
 from navstack.robot import ROB_AT_WORK_3
@@ -45,7 +45,7 @@ def _discs_on_the_whole_grid(costmap: Costmap, points: np.ndarray, radius_m: flo
 
 
 def _polygons_everywhere(costmap: Costmap, polygons: np.ndarray) -> None:
-    costmap.mark_segments(np.stack([polygons, np.roll(polygons, -1, axis=1)], axis=2))
+    _segments_plain(costmap, np.stack([polygons, np.roll(polygons, -1, axis=1)], axis=2))
     for poly in polygons:
         lower = np.array(costmap.cell_of(poly.min(axis=0))).clip(0, np.array(costmap.shape) - 1)
         upper = np.array(costmap.cell_of(poly.max(axis=0))).clip(0, np.array(costmap.shape) - 1)
@@ -143,23 +143,35 @@ def test_the_window_sliced_from_the_static_map_is_the_indexed_one(robot):
                                   static.origin_m + np.array([cols[0], rows[0]]) * cell_m)
 
 
+def _polygons_distance_plain(polygons: np.ndarray, points: np.ndarray) -> np.ndarray:
+    a = polygons.reshape(-1, 2)
+    ab = np.roll(polygons, -1, axis=1).reshape(-1, 2) - a
+    rel = points[:, None, :] - a[None]
+    t = np.clip(np.einsum("nek,ek->ne", rel, ab) / np.einsum("ek,ek->e", ab, ab), 0.0, 1.0)
+    gap = rel - t[..., None] * ab
+    return np.sqrt(np.einsum("nek,nek->ne", gap, gap)).min(axis=1)
+
+
 @pytest.mark.parametrize("seed", range(5))
-def test_cars_pruned_by_their_boxes_explain_the_same_returns(seed):
+def test_returns_near_the_map_or_a_car_are_explained(seed):
     rng = np.random.default_rng(200 + seed)
     navigator = _navigator()
     cars = _rectangles(rng, 6, 8.0)
     points = np.concatenate([rng.uniform(-4.0, 4.0, (150, 2)),
                              cars.reshape(-1, 2) + rng.normal(0.0, 0.1, (24, 2))])
+    distance = polygons_distance_m(cars, points)
+    np.testing.assert_allclose(distance, _polygons_distance_plain(cars, points), rtol=0.0,
+                               atol=1e-12)
     ij, inside = navigator.static.cells_of(points)
     unexplained = inside.copy()
     unexplained[inside] = ~navigator._static_known[ij[inside, 0], ij[inside, 1]]
-    near = polygons_distance_m(cars, points[unexplained]) <= \
-        navigator.config.explained_within_m
-    unexplained[np.flatnonzero(unexplained)[near]] = False
+    unexplained &= distance > navigator.config.explained_within_m
     np.testing.assert_array_equal(navigator._unexplained(points, cars), points[unexplained])
-    kept = boxes_near(cars, points[:5], 0.15)
-    gaps = polygons_distance_m(cars, points[:5]).min()
-    assert kept.any() or gaps > 0.15
+    assert 0 < unexplained.sum() < inside.sum()
+    no_cars = np.zeros((0, 4, 2))
+    np.testing.assert_array_equal(navigator._unexplained(points, no_cars),
+                                  points[inside & ~navigator._static_known[ij[:, 0].clip(0, 99),
+                                                                           ij[:, 1].clip(0, 159)]])
 
 
 def test_a_polygon_with_nan_is_refused_not_skipped():
@@ -176,3 +188,52 @@ def test_rectangle_dilation_equals_scipys_maximum_filter():
         former = ndimage.maximum_filter(occupied, size=size, mode="constant", cval=False)
         dilated = rectangle_dilation(occupied, size)
         assert dilated.dtype == bool and np.array_equal(dilated, former)
+
+
+def _segments_plain(costmap: Costmap, segments: np.ndarray) -> None:
+    segments = segments.reshape(-1, 2, 2)
+    a, d = segments[:, 0], segments[:, 1] - segments[:, 0]
+    steps = np.maximum(2, np.ceil(np.hypot(d[:, 0], d[:, 1])
+                                  / (0.5 * costmap.config.resolution_m)).astype(int) + 1)
+    owner = np.repeat(np.arange(len(segments)), steps)
+    fraction = (np.arange(len(owner)) - (np.cumsum(steps) - steps)[owner]) / (steps[owner] - 1)
+    ij, inside = costmap.cells_of(a[owner] + fraction[:, None] * d[owner])
+    costmap.occupied[ij[inside, 0], ij[inside, 1]] = True
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_segments_and_points_mark_the_cells_of_their_samples(seed):
+    rng = np.random.default_rng(300 + seed)
+    segments = rng.uniform(-3.0, 5.0, (20, 2, 2))                 # some off the map
+    segments[0, 1] = segments[0, 0]                                 # and one of length 0
+    expected, marked = _costmap(), _costmap()
+    _segments_plain(expected, segments)
+    marked.mark_segments(segments)
+    np.testing.assert_array_equal(marked.occupied, expected.occupied)
+    points = np.concatenate([rng.uniform(-3.0, 5.0, (50, 2)), [[math.nan, 0.0]]])
+    ij, inside = expected.cells_of(points[:-1])
+    expected.occupied[ij[inside, 0], ij[inside, 1]] = True
+    marked.mark_points(points)
+    np.testing.assert_array_equal(marked.occupied, expected.occupied)
+
+
+def test_clearance_is_scipys_bilinear_interpolation_and_the_window_is_used_inside():
+    navigator = _navigator()
+    navigator.plan((0.0, -2.0), (2.0, 1.5), np.zeros(2), Obstacles(), math.pi / 2)
+    local, world = navigator.local_map, navigator.global_map
+    rng = np.random.default_rng(5)
+    points = np.concatenate([rng.uniform(-5.0, 5.0, (4000, 2)),
+                             local.origin_m + 0.025 + 0.05 * rng.integers(0, 120, (50, 2))])
+
+    def plain(costmap: Costmap, p: np.ndarray) -> np.ndarray:
+        ji = (p - costmap.origin_m) / costmap.config.resolution_m - 0.5
+        return ndimage.map_coordinates(costmap.clearance_grid, ji[:, ::-1].T, order=1,
+                                       mode="constant", cval=0.0)
+    np.testing.assert_allclose(world.clearance_at(points), plain(world, points), rtol=0.0,
+                               atol=1e-12)
+    lower = local.origin_m + 0.5
+    upper = local.origin_m + np.array(local.shape[::-1]) * 0.05 - 0.5
+    inside = ((points >= lower) & (points <= upper)).all(axis=1)
+    expected = np.where(inside, plain(local, points), plain(world, points))
+    assert 0 < inside.sum() < len(points)
+    np.testing.assert_allclose(navigator.clearance_m(points), expected, rtol=0.0, atol=1e-12)
