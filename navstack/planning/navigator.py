@@ -142,9 +142,9 @@ class Navigator:
         costmap.occupied = occupied
         self.local_map = self._layered(costmap, obstacles, robot)
         x0, y0, _ = costmap.frame
-        width_m, height_m = costmap.shape[1] * cell_m, costmap.shape[0] * cell_m
-        self._window = (costmap.clearance_grid, *costmap.frame, x0 + 0.5, y0 + 0.5,
-                        x0 + width_m - 0.5, y0 + height_m - 0.5)
+        x1, y1 = x0 + occupied.shape[1] * cell_m, y0 + occupied.shape[0] * cell_m
+        self._window = (costmap.clearance_grid, *costmap.frame, x0 + 0.5, y0 + 0.5, x1 - 0.5,
+                        y1 - 0.5)
         return self.local_map
 
     def clearance_m(self, points_w: FloatArray) -> FloatArray:
