@@ -12,19 +12,25 @@ The surface velocity at a point p (in W, m/s) is::
                  = 0              on the static floor
 
 The simulator holds the true surface; the robot holds an estimate of the same type, updated by
-sensing. Unhelkar et al., "Mobile Robots for Moving-Floor Assembly Lines", IEEE RAM 2018.
+sensing. The laws for one point, one contact-patch segment and one speed profile are written
+once, as compiled kernels (numba): the world's substep kernel calls them compiled, on the belts
+as :class:`BeltArrays`; the methods here run their Python source in the interpreter (for one
+point or segment from Python a compiled call costs more than it saves).
+
+Unhelkar et al., "Mobile Robots for Moving-Floor Assembly Lines", IEEE RAM 2018.
 """
 
 from __future__ import annotations
 
-import bisect
 import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 from navstack.errors import ConfigError
@@ -93,26 +99,16 @@ class SpeedSchedule:
         return tuple(knots)
 
     @cached_property
-    def _knot_times(self) -> tuple[float, ...]:
-        """The times of :attr:`_knots` (non-decreasing), for a binary search."""
-        return tuple(t for t, _ in self._knots)
+    def _knot_array(self) -> FloatArray:
+        """:attr:`_knots` as a float array (K, 2): time (non-decreasing), speed."""
+        return np.array(self._knots, dtype=float).reshape(-1, 2)
 
     def speed_at(self, t_s: float) -> float:
-        """Signed belt speed in m/s along the direction of travel at time t_s.
-
-        The pieces [t_i, t_i+1) of the profile are disjoint and in time order, so the one
-        holding t_s starts at the last knot at or before t_s (a bisection: it runs for every
-        belt at every physics substep); before the first knot the speed is the initial one,
-        from the last on the final one.
-        """
-        knots = self._knots
-        if not knots or t_s < knots[0][0]:
+        """Signed belt speed in m/s along the direction of travel at time t_s
+        (:func:`speed_on_profile` of the knots)."""
+        if not self.changes:
             return self.initial_speed_m_s
-        i = bisect.bisect_right(self._knot_times, t_s) - 1          # >= 0 here
-        if i + 1 == len(knots):
-            return knots[-1][1]
-        (t0, v0), (t1, v1) = knots[i], knots[i + 1]
-        return v0 + (v1 - v0) * (t_s - t0) / (t1 - t0)
+        return _speed_on_profile_py(self._knots, self.initial_speed_m_s, t_s)
 
     def distance_at(self, t_s: float) -> float:
         """Signed distance (m) the belt has travelled from t = 0 to t_s: the exact integral."""
@@ -125,6 +121,34 @@ class SpeedSchedule:
         """The same schedule with the belt running the other way."""
         return SpeedSchedule(-self.initial_speed_m_s, tuple(
             SpeedChange(c.t_s, -c.speed_m_s, c.ramp_s) for c in self.changes))
+
+
+@njit(cache=True)
+def speed_on_profile(knots: FloatArray | Sequence[tuple[float, float]],
+                     initial_speed_m_s: float, t_s: float) -> float:
+    """The piecewise-linear speed profile through the knots (t_i, v_i), rows of ``knots``, at
+    t_s.
+
+    The pieces [t_i, t_i+1) are disjoint and in time order, so the one holding t_s starts at
+    the last knot at or before t_s (a bisection: it runs for every belt at every physics
+    substep); before the first knot the speed is the initial one, from the last on the final
+    one; inside a piece ``v_i + (v_i+1 - v_i) (t_s - t_i) / (t_i+1 - t_i)``.
+    """
+    count = len(knots)
+    if count == 0 or t_s < knots[0][0]:
+        return initial_speed_m_s
+    lo, hi = 0, count                      # bisect_right: the first knot after t_s
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if t_s < knots[mid][0]:
+            hi = mid
+        else:
+            lo = mid + 1
+    i = lo - 1                             # >= 0 here
+    if i + 1 == count:
+        return knots[count - 1][1]
+    t0, v0, t1, v1 = knots[i][0], knots[i][1], knots[i + 1][0], knots[i + 1][1]
+    return v0 + (v1 - v0) * (t_s - t0) / (t1 - t0)
 
 
 @dataclass(frozen=True)
@@ -179,18 +203,15 @@ class Belt:
 
         Along the segment p(s) = c + s d, s in [-L/2, L/2], each belt-frame coordinate is linear
         in s, so the part on the belt is an interval: the intersection of
-        ``0 <= y_B(s) <= width``, ``start <= x_B(s) <= end`` and the segment itself. Plain
-        floats: it runs for every tyre at every physics substep.
+        ``0 <= y_B(s) <= width``, ``start <= x_B(s) <= end`` and the segment itself
+        (:func:`fraction_on_strip`).
         """
-        return _fraction_on_strip(self._strip_floats, center_w[0], center_w[1], direction_w[0],
-                                  direction_w[1], length_m)
+        return _fraction_on_strip_py(self._strip_floats, center_w[0], center_w[1],
+                                     direction_w[0], direction_w[1], length_m)
 
     def contains_point(self, x_w: float, y_w: float) -> bool:
-        """:meth:`contains` of one point in plain floats."""
-        c, s = self._cos_sin
-        dx, dy = x_w - self.frame_w.x, y_w - self.frame_w.y
-        x, y = c * dx + s * dy, c * dy - s * dx
-        return 0.0 <= y <= self.width_m and self.start_m <= x <= self.end_m
+        """:meth:`contains` of one point in plain floats (:func:`point_on_strip`)."""
+        return _point_on_strip_py(self._strip_floats, x_w, y_w)
 
     @cached_property
     def _cos_sin(self) -> tuple[float, float]:
@@ -200,10 +221,10 @@ class Belt:
     @cached_property
     def _strip_floats(self) -> tuple[float, float, float, float, float, float, float]:
         """x, y of B in W, (cos, sin) of -theta (the rotation of ``to_belt_frame``), and
-        width, start and end of the strip: what :meth:`fraction_of_segment_on` reads."""
+        width, start and end of the strip: what :func:`fraction_on_strip` reads."""
         f = self.frame_w
-        return (f.x, f.y, math.cos(-f.theta), math.sin(-f.theta), self.width_m, self.start_m,
-                self.end_m)
+        return (float(f.x), float(f.y), math.cos(-f.theta), math.sin(-f.theta),
+                float(self.width_m), float(self.start_m), float(self.end_m))
 
     def velocity_w(self, t_s: float) -> FloatArray:
         """Velocity of the belt surface in W, m/s."""
@@ -216,11 +237,15 @@ class Belt:
         return alpha, beta
 
 
-def _fraction_on_strip(strip: tuple[float, float, float, float, float, float, float],
-                       x_w: float, y_w: float, dx_w: float, dy_w: float, length_m: float) -> float:
+# The strip kernels read a belt's ``Belt._strip_floats`` as ``strip`` (a tuple, or a row of
+# ``BeltArrays.strips``): x, y of B in W, (cos, sin) of -theta (W into B), width, start, end.
+
+@njit(cache=True)
+def fraction_on_strip(strip: Sequence[float], x_w: float, y_w: float, dx_w: float,
+                      dy_w: float, length_m: float) -> float:
     """:meth:`Belt.fraction_of_segment_on` of the segment centred at (x_w, y_w) along
-    (dx_w, dy_w), on the strip given by ``Belt._strip_floats``."""
-    origin_x, origin_y, c, s, width, start, end = strip  # c, s: -theta, W into B
+    (dx_w, dy_w), on the strip."""
+    origin_x, origin_y, c, s, width, start, end = strip[:7]  # c, s: -theta, W into B
     x, y = x_w - origin_x, y_w - origin_y
     x_b, y_b, dx_b, dy_b = c * x - s * y, s * x + c * y, c * dx_w - s * dy_w, s * dx_w + c * dy_w
     half = 0.5 * length_m
@@ -231,19 +256,77 @@ def _fraction_on_strip(strip: tuple[float, float, float, float, float, float, fl
     if (y_b < -reach_y or y_b > width + reach_y
             or x_b < start - reach_x or x_b > end + reach_x):
         return 0.0
-    lo_y, hi_y = _solve_interval_1d(y_b, dy_b, 0.0, width)
-    lo_x, hi_x = _solve_interval_1d(x_b, dx_b, start, end)
-    lo = max(lo_y, lo_x, -half)
-    hi = min(hi_y, hi_x, half)
+    # the part on the belt: s in [-L/2, L/2] with low <= a0 + s da <= high for each of y_B, x_B
+    lo, hi = -half, half
+    for a0, da, low, high in ((y_b, dy_b, 0.0, width), (x_b, dx_b, start, end)):
+        if abs(da) > 1e-12:
+            s1, s2 = (low - a0) / da, (high - a0) / da
+            lo, hi = max(lo, min(s1, s2)), min(hi, max(s1, s2))
+        elif not low <= a0 <= high:
+            return 0.0
     return min(max(hi - lo, 0.0), length_m) / length_m
 
 
-def _solve_interval_1d(a0: float, da: float, low: float, high: float) -> tuple[float, float]:
-    """The interval of s with ``low <= a0 + s da <= high`` (empty: lo > hi; all: +-inf)."""
-    if abs(da) > 1e-12:
-        s1, s2 = (low - a0) / da, (high - a0) / da
-        return (s1, s2) if s1 <= s2 else (s2, s1)
-    return (-math.inf, math.inf) if low <= a0 <= high else (math.inf, -math.inf)
+@njit(cache=True)
+def point_on_strip(strip: Sequence[float], x_w: float, y_w: float) -> bool:
+    """:meth:`Belt.contains_point`: the point in B lies in ``0 <= y_B <= width``,
+    ``start <= x_B <= end``."""
+    origin_x, origin_y, c, s, width, start, end = strip[:7]
+    x, y = x_w - origin_x, y_w - origin_y
+    x_b, y_b = c * x - s * y, s * x + c * y
+    return 0.0 <= y_b <= width and start <= x_b <= end
+
+
+# The kernels' own Python source (numba's ``py_func``), which the methods here run in the
+# interpreter (see the module docstring).
+_speed_on_profile_py = speed_on_profile.py_func
+_fraction_on_strip_py = fraction_on_strip.py_func
+_point_on_strip_py = point_on_strip.py_func
+
+
+class BeltArrays(NamedTuple):
+    """A surface's belts as arrays, for compiled kernels: row b is ``Surface.belts[b]``.
+
+    ``strips`` (n, 10): ``Belt._strip_floats``, then the direction of travel (cos, sin) of
+    theta in W and the schedule's initial speed. ``knots`` (n, K, 2): the schedule's knots
+    (``SpeedSchedule._knot_array``), each row padded to K with knots (inf, final speed v_f),
+    which change nothing in :func:`speed_on_profile` at finite t: after the last knot the
+    piece to a padding knot gives ``v_f + (v_f - v_f)(t - t_last) / inf = v_f``.
+    """
+
+    strips: FloatArray
+    knots: FloatArray
+
+
+@njit(cache=True)
+def belt_velocities(strips: FloatArray, knots: FloatArray, t_s: float) -> FloatArray:
+    """Each belt's surface velocity in W at t_s (``Belt.velocity_w``), shape (n, 2), from the
+    :class:`BeltArrays`."""
+    velocities = np.empty((strips.shape[0], 2))
+    for b in range(strips.shape[0]):
+        speed = speed_on_profile(knots[b], strips[b, 9], t_s)
+        velocities[b, 0] = speed * strips[b, 7]
+        velocities[b, 1] = speed * strips[b, 8]
+    return velocities
+
+
+@njit(cache=True)
+def segment_velocity(strips: FloatArray, velocities: FloatArray, x_w: float, y_w: float,
+                     dx_w: float, dy_w: float, length_m: float) -> tuple[float, float]:
+    """:meth:`Surface.mean_velocities_along` of one segment, from ``BeltArrays.strips`` and
+    :func:`belt_velocities`: the sum over the belts of fraction on the belt times its
+    velocity; with ``length_m <= 0``, the velocity of the first belt holding the centre."""
+    if length_m <= 0.0:
+        for b in range(strips.shape[0]):
+            if point_on_strip(strips[b], x_w, y_w):
+                return velocities[b, 0], velocities[b, 1]
+        return 0.0, 0.0
+    vx = vy = 0.0
+    for b in range(strips.shape[0]):
+        fraction = fraction_on_strip(strips[b], x_w, y_w, dx_w, dy_w, length_m)
+        vx += fraction * velocities[b, 0]
+        vy += fraction * velocities[b, 1]
+    return vx, vy
 
 
 @dataclass(frozen=True)
@@ -251,8 +334,6 @@ class Surface:
     """A floor of static regions and conveyor belts (belts must not overlap)."""
 
     belts: tuple[Belt, ...] = ()
-
-    CLEAR_MARGIN_M = 1e-6       # see belt_under_segments
 
     def belt_index_at(self, points_w: ArrayLike) -> np.ndarray:
         """Index of the belt under each point (...), -1 on the static floor."""
@@ -306,49 +387,11 @@ class Surface:
         for (x, y), (dx, dy) in zip(centers_w, directions_w, strict=True):
             vx = vy = 0.0
             for strip, belt_vx, belt_vy in belts:
-                fraction = _fraction_on_strip(strip, x, y, dx, dy, length_m)
+                fraction = _fraction_on_strip_py(strip, x, y, dx, dy, length_m)
                 vx += fraction * belt_vx
                 vy += fraction * belt_vy
             velocities.append((vx, vy))
         return velocities
-
-    def belt_under_segments(self, x_w: float, y_w: float, reach_m: float,
-                            length_m: float) -> int | None:
-        """The belt under every segment of ``length_m`` along a unit direction centred within
-        ``reach_m`` of (x_w, y_w) (the tyres' contact patches around the robot's centre): its
-        index, -1 for the static floor, None if a belt's edge may cross such a segment.
-
-        A sufficient test, belt by belt: the centre lies inside the strip, or outside one of
-        its two slabs, by ``reach_m + length_m / 2 + CLEAR_MARGIN_M``. Where it answers, the
-        per-segment test of :meth:`mean_velocities_along` finds each segment wholly on that
-        belt (fraction exactly 1) and wholly off the others (exactly 0), so
-        :meth:`velocity_wholly_on` is its result: the margin (1 um) is far above that test's
-        own (1 nm) and its rounding.
-        """
-        margin = reach_m + 0.5 * length_m + self.CLEAR_MARGIN_M
-        found = -1
-        for i, belt in enumerate(self.belts):
-            origin_x, origin_y, c, s, width, start, end = belt._strip_floats
-            x, y = x_w - origin_x, y_w - origin_y
-            x_b, y_b = c * x - s * y, s * x + c * y
-            if margin < y_b < width - margin and start + margin < x_b < end - margin:
-                if found >= 0:
-                    return None                     # on two belts: they overlap
-                found = i
-            elif not (y_b < -margin or y_b > width + margin
-                      or x_b < start - margin or x_b > end + margin):
-                return None
-        return found
-
-    def velocity_wholly_on(self, index: int, t_s: float) -> tuple[float, float]:
-        """What :meth:`mean_velocities_along` gives for a segment wholly on belt ``index``
-        (-1: the static floor) and off the others: the same sum, the same floats."""
-        vx = vy = 0.0
-        for i, (_, belt_vx, belt_vy) in enumerate(self._belt_velocities(t_s)):
-            fraction = 1.0 if i == index else 0.0
-            vx += fraction * belt_vx
-            vy += fraction * belt_vy
-        return vx, vy
 
     def velocities_at(self, points_w: Sequence[Sequence[float]],
                       t_s: float) -> list[tuple[float, float]]:
@@ -377,3 +420,17 @@ class Surface:
         """:meth:`_belt_velocities` with each belt's ``_strip_floats`` in place of the belt
         (from the belts at each call: the robot's estimate is a new Surface every cycle)."""
         return [(belt._strip_floats, vx, vy) for belt, vx, vy in self._belt_velocities(t_s)]
+
+    @cached_property
+    def belt_arrays(self) -> BeltArrays:
+        """The belts as :class:`BeltArrays` (for the world's substep kernel)."""
+        n = len(self.belts)
+        knots = [belt.speed._knot_array for belt in self.belts]
+        strips = np.empty((n, 10))
+        padded = np.full((n, max((len(k) for k in knots), default=0), 2), math.inf)
+        for b, belt in enumerate(self.belts):
+            initial = belt.speed.initial_speed_m_s
+            strips[b] = (*belt._strip_floats, *belt._cos_sin, initial)
+            padded[b, :, 1] = knots[b][-1, 1] if len(knots[b]) else initial
+            padded[b, :len(knots[b])] = knots[b]
+        return BeltArrays(strips, padded)

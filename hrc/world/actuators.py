@@ -2,12 +2,14 @@
 
 Drive: the motor drive closes a velocity loop; we model its response as a first-order lag
 with an acceleration limit, ``theta_dot += clip((u - theta_dot)(1 - exp(-dt / tau)), +-a dt)``.
-Steering: the steering motor follows its rate command with a first-order lag and the rate
-limit, and the angle integrates the rate. Encoders report angles and rates with Gaussian
+Steering: the steering motor follows its rate command, clipped to the rate limit, with a
+first-order lag, ``psi_dot += (u - psi_dot)(1 - exp(-dt / tau))``, and the angle integrates
+the rate, ``psi <- wrap(psi + psi_dot dt)``. Encoders report angles and rates with Gaussian
 noise and the steering encoder's quantisation; their noise comes from the generator passed in.
 
-The state is kept as plain floats, one per wheel (the world advances it over its physics
-substeps); ``steer_rad``, ``steer_rate_rad_s`` and ``drive_rate_rad_s`` are array copies.
+The state is kept in float arrays, one entry per wheel, advanced by a compiled kernel over
+all of the world's physics substeps at once; ``steer_rad``, ``steer_rate_rad_s`` and
+``drive_rate_rad_s`` are copies.
 """
 
 from __future__ import annotations
@@ -16,10 +18,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, wrap_angle, wrap_scalar
-from navstack.kinematics import WheelStates, per_wheel
+from navstack.geometry import FloatArray
+from navstack.kinematics import WheelStates
 
 
 @dataclass(frozen=True)
@@ -38,9 +42,56 @@ def first_order_gain(time_constant_s: float, dt_s: float) -> float:
     return 1.0 - math.exp(-dt_s / time_constant_s)
 
 
+@njit(cache=True)
 def _clip(value: float, limit: float) -> float:
-    """``min(max(value, -limit), limit)``, the same float."""
+    """``min(max(value, -limit), limit)``."""
     return limit if value > limit else -limit if value < -limit else value
+
+
+@njit(cache=True)
+def _wrap(angle: float) -> float:
+    """``navstack.geometry.wrap_scalar``: to (-pi, pi]."""
+    return math.pi - (math.pi - angle) % (2.0 * math.pi)
+
+
+@njit(cache=True)
+def _advance(state: FloatArray, steer_rate_cmd: FloatArray, drive_rate_cmd: FloatArray,
+             max_steer_rate: float, steer_gain: float, drive_gain: float, max_change: float,
+             dt_s: float, states: FloatArray) -> None:
+    """The module's laws for ``len(states)`` steps of dt_s with the commands held, ``state``
+    (steering angles, steering rates, drive rates) updated in place; ``states[k]`` gets the
+    steering angles and drive rates after step k."""
+    for w in range(state.shape[1]):
+        psi, psi_dot, theta_dot = state[0, w], state[1, w], state[2, w]
+        rate_cmd, drive_cmd = _clip(steer_rate_cmd[w], max_steer_rate), drive_rate_cmd[w]
+        for k in range(states.shape[0]):
+            psi_dot += (rate_cmd - psi_dot) * steer_gain
+            psi = _wrap(psi + psi_dot * dt_s)
+            theta_dot += _clip((drive_cmd - theta_dot) * drive_gain, max_change)
+            states[k, 0, w], states[k, 1, w] = psi, theta_dot
+        state[0, w], state[1, w], state[2, w] = psi, psi_dot, theta_dot
+
+
+@njit(cache=True)
+def _encoder_readings(state: FloatArray, noise: FloatArray, steer_noise_rad: float,
+                      drive_noise_rad_s: float, quantum_rad: float
+                      ) -> tuple[FloatArray, FloatArray]:
+    """Steering angles ``wrap(rint((psi + sigma_psi z) / q) q)`` and drive rates
+    ``theta_dot + sigma_theta z`` of the actuator ``state``, from standard normals z (the
+    steering wheels', then the drives')."""
+    wheels = state.shape[1]
+    steer, rate = np.empty(wheels), np.empty(wheels)
+    for w in range(wheels):
+        noisy = state[0, w] + steer_noise_rad * noise[w]
+        steer[w] = _wrap(np.rint(noisy / quantum_rad) * quantum_rad)
+        rate[w] = state[2, w] + drive_noise_rad_s * noise[wheels + w]
+    return steer, rate
+
+
+def _per_wheel(values: ArrayLike, wheels: int) -> FloatArray:
+    """Values given per wheel (or one for all) as a float array, one per wheel."""
+    array = np.asarray(values, dtype=float)
+    return array if array.shape == (wheels,) else np.array(np.broadcast_to(array, (wheels,)))
 
 
 class WheelActuators:
@@ -50,50 +101,48 @@ class WheelActuators:
                  initial_steer_rad: FloatArray, initial_drive_rate_rad_s: FloatArray) -> None:
         self.config = config
         self.max_steer_rate_rad_s = max_steer_rate_rad_s
-        self.steer: list[float] = np.array(initial_steer_rad, dtype=float).tolist()
-        self.steer_rate: list[float] = [0.0] * len(self.steer)
-        self.drive_rate: list[float] = np.array(initial_drive_rate_rad_s, dtype=float).tolist()
+        self._max_steer_rate = float(max_steer_rate_rad_s)
+        steer = np.array(initial_steer_rad, dtype=float)
+        # rows: steering angles, steering rates, drive rates
+        self._state = np.array([steer, np.zeros(len(steer)),
+                                np.broadcast_to(initial_drive_rate_rad_s, steer.shape)], float)
         self._gains_dt_s = math.nan
         self._gains_of_dt = (math.nan, math.nan, math.nan)
 
     @property
     def steer_rad(self) -> FloatArray:
-        return np.array(self.steer)
+        return self._state[0].copy()
 
     @property
     def steer_rate_rad_s(self) -> FloatArray:
-        return np.array(self.steer_rate)
+        return self._state[1].copy()
 
     @property
     def drive_rate_rad_s(self) -> FloatArray:
-        return np.array(self.drive_rate)
+        return self._state[2].copy()
 
-    def step(self, steer_rate_cmd: FloatArray, drive_rate_cmd: FloatArray, dt_s: float,
-             steps: int = 1) -> list[tuple[list[float], list[float]]]:
-        """Advance ``steps`` steps of dt with the commands (per wheel, or one for all) held;
-        the (steering angles, drive rates) of all wheels after each step.
+    def advance(self, steer_rate_cmd: ArrayLike, drive_rate_cmd: ArrayLike, dt_s: float,
+                states: FloatArray) -> None:
+        """Advance ``len(states)`` steps of dt with the commands (per wheel, or one for all)
+        held; ``states`` (steps, 2, wheels) gets the steering angles (``states[k, 0]``) and
+        drive rates (``states[k, 1]``) after each step.
 
         The actuators do not feel the tyre loads, so the world advances them over all its
         substeps at once.
         """
-        wheels, max_rate = len(self.steer), self.max_steer_rate_rad_s
+        state = self._state
+        wheels = state.shape[1]
         steer_gain, drive_gain, max_change = self._gains(dt_s)
-        min_change = -max_change
-        states = [([0.0] * wheels, [0.0] * wheels) for _ in range(steps)]
-        for w, (psi, psi_dot, theta_dot, rate_cmd, drive_cmd) in enumerate(zip(
-                self.steer, self.steer_rate, self.drive_rate, per_wheel(steer_rate_cmd, wheels),
-                per_wheel(drive_rate_cmd, wheels), strict=True)):
-            rate_cmd = _clip(rate_cmd, max_rate)
-            for steer, drive in states:
-                psi_dot += (rate_cmd - psi_dot) * steer_gain
-                psi = wrap_scalar(psi + psi_dot * dt_s)
-                # the drive's lag, then its acceleration limit on the change (_clip, inline)
-                change = theta_dot + (drive_cmd - theta_dot) * drive_gain - theta_dot
-                theta_dot += max_change if change > max_change else \
-                    min_change if change < min_change else change
-                steer[w], drive[w] = psi, theta_dot
-            self.steer[w], self.steer_rate[w], self.drive_rate[w] = psi, psi_dot, theta_dot
-        return states
+        _advance(state, _per_wheel(steer_rate_cmd, wheels), _per_wheel(drive_rate_cmd, wheels),
+                 self._max_steer_rate, steer_gain, drive_gain, max_change, dt_s, states)
+
+    def step(self, steer_rate_cmd: ArrayLike, drive_rate_cmd: ArrayLike, dt_s: float,
+             steps: int = 1) -> list[tuple[list[float], list[float]]]:
+        """:meth:`advance` by ``steps`` steps: (steering angles, drive rates) of all wheels
+        after each step, as lists."""
+        states = np.empty((steps, 2, self._state.shape[1]))
+        self.advance(steer_rate_cmd, drive_rate_cmd, dt_s, states)
+        return [(steer, drive) for steer, drive in states.tolist()]
 
     def _gains(self, dt_s: float) -> tuple[float, float, float]:
         """(steering gain, drive gain, largest drive-rate change) of a step of dt_s, computed
@@ -103,16 +152,16 @@ class WheelActuators:
             self._gains_dt_s = dt_s
             self._gains_of_dt = (first_order_gain(c.steer_time_constant_s, dt_s),
                                  first_order_gain(c.drive_time_constant_s, dt_s),
-                                 c.max_drive_accel_rad_s2 * dt_s)
+                                 float(c.max_drive_accel_rad_s2 * dt_s))
         return self._gains_of_dt
 
     def measure(self, rng: np.random.Generator) -> WheelStates:
         """Encoder readings: noisy, the steering angle quantised."""
         c = self.config
-        quantum = 2.0 * math.pi / c.steer_encoder_counts_per_rev
-        steer_rad = self.steer_rad
-        steer = steer_rad + rng.normal(0.0, c.steer_encoder_noise_rad, steer_rad.shape)
-        steer = wrap_angle(np.round(steer / quantum) * quantum)
-        drive_rate = self.drive_rate_rad_s
-        rate = drive_rate + rng.normal(0.0, c.drive_encoder_noise_rad_s, drive_rate.shape)
-        return WheelStates(np.asarray(steer), rate)
+        state = self._state
+        noise = rng.standard_normal(2 * state.shape[1])
+        steer, rate = _encoder_readings(state, noise,
+                                        float(c.steer_encoder_noise_rad),
+                                        float(c.drive_encoder_noise_rad_s),
+                                        2.0 * math.pi / c.steer_encoder_counts_per_rev)
+        return WheelStates(steer, rate)

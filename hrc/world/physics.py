@@ -7,6 +7,27 @@ will handle collisions with cars, people and walls. The world steps at a fixed d
 5 ms) split into substeps, and is deterministic: its only randomness is the encoder noise,
 drawn from the generator it is given. The actuators (:mod:`hrc.world.actuators`) do not feel
 the tyre loads, so a step advances them over all its substeps first.
+
+At each substep, with the body at position c, angle theta, velocity v and angular velocity
+omega (read from pymunk), a compiled kernel (:func:`tyre_wrench`) takes each wheel i with
+steering angle psi_i and drive rate theta_dot_i through::
+
+    arm_i = R(theta) r_i                              (r_i: steering axis in R)
+    p_i = c + arm_i,  u_i = (cos(theta + psi_i), sin(theta + psi_i))   (rolling direction)
+    v_floor,i = mean surface velocity over the patch of length L at p_i along u_i
+    s_i = v + omega (-arm_i,y, arm_i,x) - v_floor,i - r_w theta_dot_i u_i
+    F_i = saturated tyre force of s_i;   F = sum F_i,  tau = sum arm_i x F_i
+
+(the floor velocity is ``Surface.mean_velocities_along``, from the surface's belts as arrays);
+F and tau, about the body's centre (its centre of gravity), are what pymunk's
+``apply_force_at_world_point`` would accumulate at the p_i; the world sets them as the body's
+force and torque, and pymunk steps (it clears both after every step, and nothing else pushes
+the body). ``wheel_forces_w`` is the mean F_i over the last step's substeps. The surface is
+read once, at construction.
+
+numba's disk cache of :func:`tyre_wrench` is keyed on this file only: after editing the kernels
+it calls (:mod:`navstack.surface`, :mod:`hrc.world.tyres`), delete the cache (``*.nbi``,
+``*.nbc`` under ``hrc/world/__pycache__``) or it keeps running their old code.
 """
 
 from __future__ import annotations
@@ -16,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymunk
+from numba import njit
 
 from hrc.world.actuators import ActuatorConfig, WheelActuators
 from hrc.world.tyres import TyreConfig, saturated_force
@@ -24,7 +46,7 @@ from navstack.errors import ConfigError
 from navstack.geometry import FloatArray, Pose2D, Twist2D
 from navstack.kinematics import WheelStates
 from navstack.robot import SwerveGeometry
-from navstack.surface import Surface
+from navstack.surface import Surface, belt_velocities, segment_velocity
 
 
 @dataclass(frozen=True)
@@ -44,14 +66,53 @@ class WorldConfig(StrictConfig):
                               f"(the tyre law is stiff), got {self.dt_s / self.substeps:g} s")
 
 
-# The properties' own setters: ``body.force = ...`` would first go through pymunk's
-# Python-level ``__setattr__`` (a typing shim), at every substep.
+# The properties' own accessors, and Space.step: through an instance, ``body.force = ...`` and
+# ``body.position`` would first go through pymunk's typing shim (a Python-level
+# ``__setattr__``, and a ``__getattr__`` that slows every lookup), at every substep.
+_POSITION = pymunk.Body.position.fget
+_ANGLE = pymunk.Body.angle.fget
+_VELOCITY = pymunk.Body.velocity.fget
+_ANGULAR_VELOCITY = pymunk.Body.angular_velocity.fget
 _SET_FORCE = pymunk.Body.force.fset
 _SET_TORQUE = pymunk.Body.torque.fset
+_SPACE_STEP = pymunk.Space.step
 
 
 def box_inertia_kg_m2(mass_kg: float, length_m: float, width_m: float) -> float:
     return mass_kg * (length_m**2 + width_m**2) / 12.0
+
+
+@njit(cache=True)
+def tyre_wrench(wheel_xy: FloatArray, wheel_radius_m: float, stiffness_n_s_m: float,
+                limit_n: float, patch_length_m: float, strips: FloatArray, knots: FloatArray,
+                t_s: float, x: float, y: float, theta: float, vx: float, vy: float,
+                omega: float, wheel_states: FloatArray, k: int, weight: float,
+                mean_forces_w: FloatArray) -> tuple[tuple[float, float], float]:
+    """The tyres' force (F_x, F_y) in W and torque about the body's centre at t_s (the
+    module's equations), with the body at (x, y, theta) moving at (vx, vy, omega) and the
+    wheels at ``wheel_states[k]`` (2, wheels): steering angles, drive rates; adds each F_i
+    times ``weight`` (1 / substeps: the step's mean) to row i of ``mean_forces_w``. The belts
+    are the surface's ``BeltArrays``; the friction limit is ``limit_n`` = mu N per wheel."""
+    floor_velocities = belt_velocities(strips, knots, t_s)
+    c, s = math.cos(theta), math.sin(theta)
+    fx = fy = torque = 0.0
+    for i in range(wheel_xy.shape[0]):
+        arm_x = c * wheel_xy[i, 0] - s * wheel_xy[i, 1]
+        arm_y = s * wheel_xy[i, 0] + c * wheel_xy[i, 1]
+        heading = theta + wheel_states[k, 0, i]
+        roll_x, roll_y = math.cos(heading), math.sin(heading)
+        floor_x, floor_y = segment_velocity(strips, floor_velocities, x + arm_x, y + arm_y,
+                                            roll_x, roll_y, patch_length_m)
+        speed = wheel_states[k, 1, i] * wheel_radius_m
+        force_x, force_y = saturated_force(vx - omega * arm_y - floor_x - roll_x * speed,
+                                           vy + omega * arm_x - floor_y - roll_y * speed,
+                                           stiffness_n_s_m, limit_n)
+        mean_forces_w[i, 0] += force_x * weight
+        mean_forces_w[i, 1] += force_y * weight
+        fx += force_x
+        fy += force_y
+        torque += arm_x * force_y - arm_y * force_x
+    return (fx, fy), torque
 
 
 class MovingFloorWorld:
@@ -81,23 +142,22 @@ class MovingFloorWorld:
         self.body.angular_velocity = initial_twist_w.omega
         self.space.add(self.body, pymunk.Poly(self.body, geometry.footprint_r.tolist()))
         self.wheel_forces_w = np.zeros((wheels, 2))
-        self._wheel_xy = geometry.wheel_xy_m
-        self._rotation_t = np.empty((2, 2))          # R(theta)^T, refilled every substep
-        self._patch_length_m = config.tyres.contact_patch_length_m
-        self._tyre_constants = (geometry.wheel_radius_m, config.tyres.slip_stiffness_n_s_m,
-                                config.tyres.friction_coefficient * self._normal_load_n)
-        self._wheel_reach_m = max(math.hypot(x, y) for x, y in self._wheel_xy.tolist())
+        self._wheel_states = np.empty((config.substeps, 2, wheels))  # per substep, each step
+        tyres = config.tyres
+        self._tyre_model = (np.array(geometry.wheel_xy_m, dtype=float),
+                            float(geometry.wheel_radius_m), float(tyres.slip_stiffness_n_s_m),
+                            float(tyres.friction_coefficient * self._normal_load_n),
+                            float(tyres.contact_patch_length_m), *surface.belt_arrays)
 
     @property
     def pose_w(self) -> Pose2D:
-        body = self.body
-        position = body.position
-        return Pose2D(position.x, position.y, math.remainder(body.angle, 2 * math.pi))
+        x, y = _POSITION(self.body)
+        return Pose2D(x, y, math.remainder(_ANGLE(self.body), 2 * math.pi))
 
     @property
     def twist_w(self) -> Twist2D:
-        vx, vy = self.body.velocity
-        return Twist2D(float(vx), float(vy), float(self.body.angular_velocity))
+        vx, vy = _VELOCITY(self.body)
+        return Twist2D(float(vx), float(vy), float(_ANGULAR_VELOCITY(self.body)))
 
     def wheel_positions_w(self) -> FloatArray:
         """Contact points (steering axes) in W, shape (4, 2)."""
@@ -109,73 +169,22 @@ class MovingFloorWorld:
     def measure_wheels(self) -> WheelStates:
         return self.actuators.measure(self.rng)
 
-    def _push_body(self, t_s: float, steer_rad: list[float], drive_rate_rad_s: list[float],
-                   force_sum: list[tuple[float, float]]) -> list[tuple[float, float]]:
-        """Set the body's force and torque (about its centre) to those of the tyres at t_s,
-        with the wheels at these angles and rates; return ``force_sum`` plus the tyre forces,
-        (F_x, F_y) in W per wheel (the step's running sum).
-
-        Plain floats (four wheels, every substep), numpy only for the rotation of the arms
-        (see :meth:`_arms_w`): the slip at each contact point p = c + arm, omega x arm =
-        omega (-arm_y, arm_x); the torque is summed as pymunk's ``apply_force_at_world_point``
-        sums it, with p - c as (arm + c) - c (pymunk clears force and torque after every
-        step, and nothing else pushes the body).
-        """
-        body = self.body
-        theta = body.angle
-        (x, y), (vx, vy) = body.position, body.velocity
-        omega = body.angular_velocity
-        arms_w = self._arms_w(theta)
-        radius, stiffness, limit = self._tyre_constants
-        fx = fy = torque = 0.0
-        new_sum = []
-        for (ax, ay), (floor_x, floor_y), steer, rate, (sum_x, sum_y) in zip(
-                arms_w, self._floor_velocities(t_s, theta, x, y, arms_w, steer_rad),
-                steer_rad, drive_rate_rad_s, force_sum, strict=True):
-            speed = rate * radius
-            force_x, force_y = saturated_force(
-                vx + omega * -ay - floor_x - math.cos(steer + theta) * speed,
-                vy + omega * ax - floor_y - math.sin(steer + theta) * speed, stiffness, limit)
-            fx += force_x
-            fy += force_y
-            torque += (ax + x - x) * force_y - (ay + y - y) * force_x
-            new_sum.append((sum_x + force_x, sum_y + force_y))
-        _SET_FORCE(body, (fx, fy))
-        _SET_TORQUE(body, torque)
-        return new_sum
-
-    def _floor_velocities(self, t_s: float, theta: float, x: float, y: float,
-                          arms_w: list[list[float]], steer_rad: list[float]
-                          ) -> list[tuple[float, float]]:
-        """The mean floor velocity over each contact patch (``Surface.mean_velocities_along``
-        at the contact points, along the rolling directions); when no belt edge comes near
-        the wheels, the one velocity of the belt (or floor) under the whole robot, without a
-        test per wheel."""
-        surface, length_m = self.surface, self._patch_length_m
-        under = surface.belt_under_segments(x, y, self._wheel_reach_m, length_m)
-        if under is not None:
-            return [surface.velocity_wholly_on(under, t_s)] * len(arms_w)
-        points = [(ax + x, ay + y) for ax, ay in arms_w]
-        roll_dirs = [(math.cos(steer + theta), math.sin(steer + theta)) for steer in steer_rad]
-        return surface.mean_velocities_along(points, roll_dirs, length_m, t_s)
-
-    def _arms_w(self, theta: float) -> list[list[float]]:
-        """The steering axes relative to the body's centre, in W: ``rotate(wheel_xy, theta)``,
-        the same matrix product (so it rounds as ``rotate`` does) into a reused R(theta)^T."""
-        rotation_t, c, s = self._rotation_t, math.cos(theta), math.sin(theta)
-        rotation_t[0, 0], rotation_t[0, 1], rotation_t[1, 0], rotation_t[1, 1] = c, s, -s, c
-        return self._wheel_xy.dot(rotation_t).tolist()
-
     def step(self, steer_rate_cmd_rad_s: FloatArray, drive_rate_cmd_rad_s: FloatArray) -> None:
         """Advance by dt with the motor commands held; update the mean wheel forces."""
         c = self.config
-        sub_dt = c.dt_s / c.substeps
-        wheel_states = self.actuators.step(steer_rate_cmd_rad_s, drive_rate_cmd_rad_s, sub_dt,
-                                           c.substeps)
-        force_sum = [(0.0, 0.0)] * len(self._wheel_xy)
-        for k, (steer, drive_rate) in enumerate(wheel_states):
-            force_sum = self._push_body(self.t_s + k * sub_dt, steer, drive_rate, force_sum)
-            self.space.step(sub_dt)
-        self.wheel_forces_w = np.array([total / c.substeps for wheel in force_sum
-                                        for total in wheel]).reshape(-1, 2)
+        sub_dt, weight = c.dt_s / c.substeps, 1.0 / c.substeps
+        wheel_states = self._wheel_states
+        self.actuators.advance(steer_rate_cmd_rad_s, drive_rate_cmd_rad_s, sub_dt, wheel_states)
+        mean_forces = np.zeros(self.wheel_forces_w.shape)
+        body, space, tyre_model = self.body, self.space, self._tyre_model
+        for k in range(c.substeps):
+            x, y = _POSITION(body)
+            vx, vy = _VELOCITY(body)
+            force, torque = tyre_wrench(*tyre_model, self.t_s + k * sub_dt, x, y, _ANGLE(body),
+                                        vx, vy, _ANGULAR_VELOCITY(body), wheel_states, k,
+                                        weight, mean_forces)
+            _SET_FORCE(body, force)
+            _SET_TORQUE(body, torque)
+            _SPACE_STEP(space, sub_dt)
+        self.wheel_forces_w = mean_forces
         self.t_s += c.dt_s

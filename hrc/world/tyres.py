@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from navstack.config import StrictConfig, param
 from navstack.geometry import FloatArray
@@ -51,10 +52,11 @@ def tyre_force(slip_x: float, slip_y: float, normal_load_n: float,
                            config.friction_coefficient * normal_load_n)
 
 
+@njit(cache=True)
 def saturated_force(slip_x: float, slip_y: float, stiffness_n_s_m: float,
                     limit_n: float) -> tuple[float, float]:
     """The force law above for one wheel, given C and the friction limit mu N: (F_x, F_y).
-    The world calls it for every tyre at every substep."""
+    A compiled kernel: the world's substep kernel calls it for every tyre."""
     fx = -stiffness_n_s_m * slip_x
     fy = -stiffness_n_s_m * slip_y
     magnitude = math.sqrt(fx * fx + fy * fy)

@@ -6,8 +6,8 @@ import numpy as np
 import pymunk
 import pytest
 
-from hrc.world.physics import MovingFloorWorld, WorldConfig, box_inertia_kg_m2
-from hrc.world.tyres import TyreConfig, tyre_forces
+from hrc.world.physics import MovingFloorWorld, WorldConfig, box_inertia_kg_m2, tyre_wrench
+from hrc.world.tyres import TyreConfig, tyre_force, tyre_forces
 from navstack.geometry import Pose2D, Twist2D
 from navstack.robot import ROB_AT_WORK_3
 from navstack.surface import Belt, SpeedSchedule, Surface
@@ -85,57 +85,82 @@ def test_box_inertia_of_rob_at_work_footprint():
     assert box_inertia_kg_m2(120.0, 1.03, 0.57) == pytest.approx(13.86, abs=0.01)
 
 
-def test_contact_points_are_the_pose_transform_of_the_wheels_bit_for_bit():
-    world = MovingFloorWorld(WorldConfig(), ROB_AT_WORK_3, _belt_surface(), Pose2D(),
+def _two_belts() -> Surface:
+    return Surface((Belt(Pose2D(0.0, 0.0, 0.3), 2.0, SpeedSchedule.constant(0.1)),
+                    Belt(Pose2D(-1.0, 3.0, -0.2), 1.5, SpeedSchedule.ramp_on(-0.2, 1.0, 2.0),
+                         start_m=-3.0, end_m=4.0)))
+
+
+def _wrench_reference(world: MovingFloorWorld, t: float, steer: list[float],
+                      rates: list[float]) -> tuple[list[tuple[float, float]], pymunk.Body]:
+    """The module's equations, written out with the surface's and the tyres' own methods, at
+    the world body's state: each wheel's force, and a body loaded with them by pymunk."""
+    body = world.body
+    (x, y), (vx, vy), theta, omega = body.position, body.velocity, body.angle, \
+        body.angular_velocity
+    points = Pose2D(x, y, theta).transform(ROB_AT_WORK_3.wheel_xy_m).tolist()
+    rolling = [(math.cos(theta + psi), math.sin(theta + psi)) for psi in steer]
+    tyres = world.config.tyres
+    floor = world.surface.mean_velocities_along(points, rolling, tyres.contact_patch_length_m, t)
+    load = world.config.robot_mass_kg * world.config.gravity_m_s2 / 4
+    loaded, forces = pymunk.Body(1.0, 1.0), []
+    loaded.position = (x, y)
+    for (px, py), (ux, uy), (floor_x, floor_y), rate in zip(points, rolling, floor, rates,
+                                                             strict=True):
+        speed = rate * ROB_AT_WORK_3.wheel_radius_m
+        force = tyre_force(vx - omega * (py - y) - floor_x - ux * speed,
+                           vy + omega * (px - x) - floor_y - uy * speed, load, tyres)
+        forces.append(force)
+        loaded.apply_force_at_world_point(force, (px, py))
+    return forces, loaded
+
+
+@pytest.mark.parametrize("patch_m", [0.03, 0.0])
+def test_tyre_wrench_is_the_law_at_each_contact_point(patch_m):
+    config = WorldConfig(tyres=TyreConfig(contact_patch_length_m=patch_m))
+    world = MovingFloorWorld(config, ROB_AT_WORK_3, _two_belts(), Pose2D(),
                              np.random.default_rng(0))
-    for theta in np.random.default_rng(1).uniform(-7.0, 7.0, 200).tolist():
-        x, y = 12.3 * theta, -4.5 + theta
-        points = [(ax + x, ay + y) for ax, ay in world._arms_w(theta)]   # as _push_body has them
-        expected = Pose2D(x, y, theta).transform(ROB_AT_WORK_3.wheel_xy_m)
-        assert np.array_equal(np.array(points), expected)
-
-
-def test_floor_under_the_wheels_is_the_surface_mean_velocity_bit_for_bit():
-    """With or without the shortcut for a robot clear of every belt edge."""
-    surface = Surface((Belt(Pose2D(0.0, 0.0, 0.3), 2.0, SpeedSchedule.constant(0.1)),
-                       Belt(Pose2D(-1.0, 3.0, -0.2), 1.5, SpeedSchedule.ramp_on(-0.2, 1.0, 2.0),
-                            start_m=-3.0, end_m=4.0)))
-    world = MovingFloorWorld(WorldConfig(), ROB_AT_WORK_3, surface, Pose2D(),
-                             np.random.default_rng(0))
-    rng = np.random.default_rng(3)
-    length = world.config.tyres.contact_patch_length_m
-    shortcuts = 0
-    for _ in range(3000):
-        x, y, theta, t = rng.uniform(-5.0, 6.0), rng.uniform(-3.0, 6.0), rng.uniform(-4.0, 4.0), \
-            rng.uniform(0.0, 4.0)
-        steer = rng.uniform(-4.0, 4.0, 4).tolist()
-        arms = world._arms_w(theta)
-        points = [(ax + x, ay + y) for ax, ay in arms]
-        roll_dirs = [(math.cos(s + theta), math.sin(s + theta)) for s in steer]
-        expected = surface.mean_velocities_along(points, roll_dirs, length, t)
-        assert world._floor_velocities(t, theta, x, y, arms, steer) == expected
-        shortcuts += surface.belt_under_segments(x, y, world._wheel_reach_m, length) is not None
-    assert 1000 < shortcuts < 2900
-
-
-def test_tyre_forces_load_the_body_as_pymunk_applies_them():
-    world = MovingFloorWorld(WorldConfig(), ROB_AT_WORK_3, _belt_surface(), Pose2D(0.7, -1.2, 0.4),
-                             np.random.default_rng(0))
-    reference = pymunk.Body(1.0, 1.0)
     rng = np.random.default_rng(2)
-    for _ in range(50):
-        position = tuple(rng.normal(0.0, 2.0, 2).tolist())
-        world.body.position = reference.position = position
+    straddling = 0
+    for _ in range(2000):
+        world.body.position = (rng.uniform(-5.0, 6.0), rng.uniform(-3.0, 6.0))
         world.body.angle = theta = rng.uniform(-4.0, 4.0)
         world.body.velocity = tuple(rng.normal(0.0, 0.5, 2).tolist())
         world.body.angular_velocity = rng.normal(0.0, 0.5)
-        steer, rates = rng.uniform(-4.0, 4.0, 4).tolist(), rng.normal(0.0, 5.0, 4).tolist()
-        forces = world._push_body(1.0, steer, rates, [(0.0, 0.0)] * 4)   # 0 + F = F
-        force, torque = tuple(world.body.force), world.body.torque
-        reference.force, reference.torque = (0.0, 0.0), 0.0
-        for f, (ax, ay) in zip(forces, world._arms_w(theta), strict=True):
-            reference.apply_force_at_world_point(f, (ax + position[0], ay + position[1]))
-        assert force == tuple(reference.force)
-        assert torque == reference.torque
-        sums = world._push_body(1.0, steer, rates, [(1.0, -2.0)] * 4)
-        assert sums == [(1.0 + fx, -2.0 + fy) for fx, fy in forces]
+        t, states = rng.uniform(0.0, 4.0), rng.normal(0.0, 5.0, (3, 2, 4))  # substep k = 1
+        forces, loaded = _wrench_reference(world, t, *states[1].tolist())
+        (x, y), (vx, vy) = world.body.position, world.body.velocity
+        mean_forces = np.full((4, 2), 3.0)
+        force, torque = tyre_wrench(*world._tyre_model, t, x, y, theta, vx, vy,
+                                    world.body.angular_velocity, states, 1, 0.25, mean_forces)
+        np.testing.assert_allclose(mean_forces, 3.0 + 0.25 * np.array(forces), rtol=0.0,
+                                   atol=1e-9)                                      # N
+        np.testing.assert_allclose(force, tuple(loaded.force), rtol=0.0, atol=1e-9)
+        assert torque == pytest.approx(loaded.torque, rel=0.0, abs=1e-9)          # N m
+        rolling = np.stack([np.cos(theta + states[1, 0]), np.sin(theta + states[1, 0])], axis=1)
+        for belt in world.surface.belts:
+            on = belt.fraction_of_segments_on(world.wheel_positions_w(), rolling, 0.03)
+            straddling += np.count_nonzero((on > 0.0) & (on < 1.0))
+    assert straddling > 40                 # patches across a belt edge (at 3 cm)
+
+
+def test_a_run_is_the_law_stepped_by_pymunk():
+    """The world's steps against the module's equations in plain Python (the tyre forces
+    applied with pymunk's apply_force_at_world_point), over belt edges, a ramp and a turn."""
+    worlds = [MovingFloorWorld(WorldConfig(dt_s=0.02, substeps=4), ROB_AT_WORK_3, _two_belts(),
+                               Pose2D(-0.5, -1.0, 0.4), np.random.default_rng(0))
+              for _ in range(2)]
+    world, reference = worlds
+    sub_dt = 0.005
+    for step in range(500):
+        steer_cmd, drive_cmd = np.full(4, 0.3 if step < 250 else -0.2), np.full(4, 8.0)
+        world.step(steer_cmd, drive_cmd)
+        for k, (steer, rates) in enumerate(reference.actuators.step(steer_cmd, drive_cmd, sub_dt,
+                                                                     4)):
+            _, loaded = _wrench_reference(reference, reference.t_s + k * sub_dt, steer, rates)
+            reference.body.force, reference.body.torque = loaded.force, loaded.torque
+            reference.space.step(sub_dt)
+        reference.t_s += 0.02
+    assert world.pose_w.distance_to(reference.pose_w) < 1e-9             # m
+    assert abs(world.pose_w.theta - reference.pose_w.theta) < 1e-9      # rad
+    assert world.pose_w.distance_to(Pose2D(-0.5, -1.0, 0.4)) > 3.0     # it has gone places

@@ -1,6 +1,5 @@
 """Belts, speed schedules and the surface velocity field."""
 
-import collections
 import itertools
 import math
 
@@ -9,7 +8,14 @@ import pytest
 
 from navstack.errors import ConfigError
 from navstack.geometry import Pose2D
-from navstack.surface import Belt, SpeedChange, SpeedSchedule, Surface
+from navstack.surface import (
+    Belt,
+    SpeedChange,
+    SpeedSchedule,
+    Surface,
+    belt_velocities,
+    segment_velocity,
+)
 
 BELT_SPEED = 0.0789  # m/s, the factory's belt (DESIGN.md section 3)
 
@@ -238,7 +244,7 @@ def test_distance_at_is_the_integral_of_speed(schedule):
 
 
 def _speed_at_reference(schedule: SpeedSchedule, t_s: float) -> float:
-    """The linear scan over the knots that SpeedSchedule.speed_at's bisection replaced."""
+    """The speed profile as a linear scan over the knots."""
     knots = schedule._knots
     if not knots or t_s < knots[0][0]:
         return schedule.initial_speed_m_s
@@ -257,39 +263,34 @@ def test_speed_at_bisection_equals_the_scan_bit_for_bit():
             changes.append(SpeedChange(t, float(rng.uniform(-0.1, 0.1)), ramp))
             t += ramp + float(rng.choice([0.0, rng.uniform(0.0, 3.0)]))    # back to back, too
         schedule = SpeedSchedule(float(rng.uniform(-0.1, 0.1)), tuple(changes))
-        times = [*rng.uniform(-3.0, t + 1.0, 50).tolist(), *schedule._knot_times, math.nan]
+        times = [*rng.uniform(-3.0, t + 1.0, 50).tolist(), *[k for k, _ in schedule._knots],
+                 math.nan]
         for time in times:
             expected = _speed_at_reference(schedule, time)
             assert schedule.speed_at(time) == expected or math.isnan(expected)
 
 
-def test_belt_under_segments_answers_only_where_every_segment_is_on_one_belt():
+@pytest.mark.parametrize("length_m", [0.0, 0.03, 0.4])
+def test_the_kernels_on_belt_arrays_give_the_methods_floats(length_m):
+    """belt_velocities and segment_velocity (the world's substep kernel reads the belts as
+    arrays) against velocity_w, mean_velocities_along and velocities_at."""
     surface = Surface((Belt(Pose2D(0.0, 0.0, 0.3), 2.0, SpeedSchedule.constant(0.1)),
                        Belt(Pose2D(0.0, 2.0, 0.3), 1.5, SpeedSchedule.constant(-0.05)),  # adjacent
                        Belt(Pose2D(-1.0, 5.0, -1.2), 2.5, SpeedSchedule.ramp_on(0.2, 1.0, 2.0),
-                            start_m=-3.0, end_m=4.0)))
+                            start_m=-3.0, end_m=4.0),
+                       Belt(Pose2D(3.0, -2.0, 2.0), 1, SpeedSchedule.stop_and_restart(
+                           0.08, 0.5, 2.0, 0.5, 1.0).reversed())))
+    arrays = surface.belt_arrays
     rng = np.random.default_rng(8)
-    reach, length = 0.4, 0.03
-    answers = collections.Counter()
-    for _ in range(5000):
-        x, y, t = rng.uniform(-5.0, 5.0), rng.uniform(-3.0, 8.0), rng.uniform(0.0, 4.0)
-        under = surface.belt_under_segments(x, y, reach, length)
-        answers[under] += 1
-        if under is None:
-            continue
-        offsets = rng.normal(size=(8, 2))
-        offsets *= rng.uniform(0.0, reach, (8, 1)) / np.linalg.norm(offsets, axis=1)[:, None]
-        headings = rng.uniform(-4.0, 4.0, 8)
-        centres = (offsets + np.array([x, y])).tolist()
-        directions = np.stack([np.cos(headings), np.sin(headings)], axis=1).tolist()
-        expected = surface.velocity_wholly_on(under, t)
-        assert surface.mean_velocities_along(centres, directions, length, t) == [expected] * 8
-    assert all(answers[k] > 150 for k in (None, -1, 0, 1, 2)), answers
-
-
-def test_velocity_wholly_on_a_belt_is_its_velocity():
-    surface = Surface((Belt(Pose2D(0.0, 0.0, 0.3), 2.0, SpeedSchedule.constant(0.1)),
-                       Belt(Pose2D(0.0, 4.0, 0.0), 1.0, SpeedSchedule.constant(-0.05))))
-    assert surface.velocity_wholly_on(-1, 0.0) == (0.0, 0.0)
-    assert surface.velocity_wholly_on(0, 0.0) == tuple(surface.belts[0].velocity_w(0.0))
-    assert surface.velocity_wholly_on(1, 0.0) == tuple(surface.belts[1].velocity_w(0.0))
+    for _ in range(2000):
+        x, y, heading = rng.uniform(-5.0, 5.0), rng.uniform(-4.0, 8.0), rng.uniform(-4.0, 4.0)
+        t = float(rng.choice([rng.uniform(-1.0, 4.0), 0.5, 1.0, 2.0, 3.0]))
+        velocities = belt_velocities(*arrays, t)
+        assert velocities.tolist() == [list(belt.velocity_w(t)) for belt in surface.belts]
+        direction = (math.cos(heading), math.sin(heading))
+        expected, = surface.mean_velocities_along([(x, y)], [direction], length_m, t)
+        assert segment_velocity(arrays.strips, velocities, x, y, *direction,
+                                length_m) == expected
+    assert Surface().belt_arrays.strips.shape == (0, 10)
+    assert segment_velocity(Surface().belt_arrays.strips, np.zeros((0, 2)), 0.0, 0.0, 1.0, 0.0,
+                            length_m) == (0.0, 0.0)
