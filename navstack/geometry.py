@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
@@ -27,12 +28,15 @@ def wrap_angle(angle: ArrayLike) -> FloatArray | float:
 
 
 def wrap_scalar(angle: float) -> float:
-    """:func:`wrap_angle` of one angle, without numpy (for inner loops): the same float.
+    """:func:`wrap_angle` of one angle, without numpy (for inner loops).
 
     Python's float ``%`` and ``np.mod`` are the same operation (fmod, then shifted to the sign
-    of the divisor), so both formulas round identically.
+    of the divisor), so both formulas round identically; numba compiles it alike.
     """
     return float(math.pi - (math.pi - angle) % (2.0 * math.pi))
+
+
+wrap_scalar_compiled = njit(cache=True)(wrap_scalar)    # the same law, for numba kernels
 
 
 def rotation(theta: float) -> FloatArray:
@@ -41,42 +45,23 @@ def rotation(theta: float) -> FloatArray:
     return np.array([[c, -s], [s, c]])
 
 
-# ``v @ R(theta).T`` rounds as OpenBLAS's kernels do (with FMA), and which kernel runs depends
-# on the shape and on the memory layout of the operands, so each fast path uses the layout that
-# gives the same bits: ``R v`` for one vector, ``V R^T`` (R^T C-ordered) for N >= 2 rows
-# (``ndarray.dot``: the same BLAS call as ``@`` here, with less overhead). The small arrays
-# are made per call (np.empty is cheap), so that threads never share them.
 def rotate(vectors: ArrayLike, theta: float) -> FloatArray:
     """Rotate vectors of shape (..., 2) by theta (rad)."""
     v = np.asarray(vectors, dtype=float)
-    c, s = math.cos(theta), math.sin(theta)
-    if v.shape == (2,):
-        matrix = np.empty((2, 2))
-        matrix[0, 0], matrix[0, 1], matrix[1, 0], matrix[1, 1] = c, -s, s, c
-        return matrix.dot(v)
-    if v.ndim == 2 and len(v) >= 2:
-        matrix_t = np.empty((2, 2))
-        matrix_t[0, 0], matrix_t[0, 1], matrix_t[1, 0], matrix_t[1, 1] = c, s, -s, c
-        return v.dot(matrix_t)
+    if v.shape == (2,):                     # one vector: plain floats, less overhead
+        return np.array(rotate_xy(float(v[0]), float(v[1]), theta))
     return v @ rotation(theta).T
 
 
 def rotate_xy(x: float, y: float, theta: float) -> tuple[float, float]:
-    """:func:`rotate` of one vector (x, y), as floats: the same numbers, less overhead."""
+    """:func:`rotate` of one vector (x, y), in plain floats."""
     c, s = math.cos(theta), math.sin(theta)
-    matrix, vector = np.empty((2, 2)), np.empty(2)
-    matrix[0, 0], matrix[0, 1], matrix[1, 0], matrix[1, 1] = c, -s, s, c
-    vector[0], vector[1] = x, y
-    rotated_x, rotated_y = matrix.dot(vector).tolist()
-    return rotated_x, rotated_y
+    return c * x - s * y, s * x + c * y
 
 
 def norm_xy(x: float, y: float) -> float:
-    """``np.linalg.norm`` of the vector (x, y): the same float. numpy squares it with a BLAS
-    dot (fused multiply-add), so the dot stays in numpy; sqrt rounds alike everywhere."""
-    vector = np.empty(2)
-    vector[0], vector[1] = x, y
-    return math.sqrt(vector.dot(vector))
+    """Length of the vector (x, y)."""
+    return math.hypot(x, y)
 
 
 @dataclass(frozen=True)
@@ -94,11 +79,7 @@ class Pose2D:
     def transform(self, points_local: ArrayLike) -> FloatArray:
         """Map points (..., 2) from this frame into the parent frame."""
         rotated = rotate(points_local, self.theta)
-        if rotated.shape == (2,):
-            rotated[0] += self.x
-            rotated[1] += self.y
-        else:
-            rotated += (self.x, self.y)
+        rotated += (self.x, self.y)
         return rotated
 
     def inverse_transform(self, points_parent: ArrayLike) -> FloatArray:
@@ -175,29 +156,22 @@ def point_polygon_distance_m(polygon: ArrayLike, point: ArrayLike) -> float:
 
     The point is inside if it lies left of every edge a -> b; else the distance is the
     smallest over the edges of ``|a + t (b - a) - p|``, t the projection of p on the edge
-    clipped to [0, 1]. Plain floats over the edges (a footprint has four), with numpy's rounding
-    where it differs: ``np.divide`` for a zero-length edge, ``np.hypot`` (not ``math.hypot``)
-    for the lengths, taken only for the edges whose squared distance is within round-off of the
-    smallest, since the others cannot be nearer.
+    clipped to [0, 1] (0 for an edge of zero length). Plain floats over the edges: a footprint
+    has four. NaN anywhere gives NaN.
     """
     vertices = np.asarray(polygon, float).reshape(-1, 2).tolist()
     if not vertices:
         raise ValueError("point_polygon_distance_m: expected a polygon with vertices")
     px, py = np.asarray(point, float).tolist()
-    inside = True
-    offsets = []
+    inside, nearest = True, math.inf
     for (ax, ay), (bx, by) in zip(vertices, vertices[1:] + vertices[:1], strict=True):
         abx, aby = bx - ax, by - ay
         inside = inside and abx * (py - ay) - aby * (px - ax) >= 0.0
-        along, squared_length = (px - ax) * abx + (py - ay) * aby, abx * abx + aby * aby
-        t = along / squared_length if squared_length else float(np.divide(along, 0.0))
+        squared_length = abx * abx + aby * aby
+        t = ((px - ax) * abx + (py - ay) * aby) / squared_length if squared_length else 0.0
         t = min(max(t, 0.0), 1.0)
-        offsets.append((ax + t * abx - px, ay + t * aby - py))
-    if inside:
-        return 0.0
-    squared = [dx * dx + dy * dy for dx, dy in offsets]
-    if not math.isfinite(sum(squared)):                 # NaN, inf or overflow: numpy's answer
-        return float(np.min(np.hypot(*np.array(offsets).reshape(-1, 2).T)))
-    nearest = max(min(squared) * (1.0 + 1e-9), 1e-290)
-    return min(float(np.hypot(dx, dy)) for (dx, dy), d2 in zip(offsets, squared, strict=True)
-               if d2 <= nearest)
+        distance = math.hypot(ax + t * abx - px, ay + t * aby - py)
+        if math.isnan(distance):
+            return math.nan
+        nearest = min(nearest, distance)
+    return 0.0 if inside else nearest

@@ -52,7 +52,7 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, Pose2D, Twist2D
+from navstack.geometry import FloatArray, Pose2D, Twist2D, wrap_scalar_compiled
 from navstack.map import StaticMap
 
 DOF = 4
@@ -131,17 +131,11 @@ def _corner_table(corners_w: FloatArray, moving: np.ndarray) -> FloatArray:
 
 # ---------------------------------------------------------------- kernels
 @njit(cache=True)
-def _wrap(angle: float) -> float:
-    """navstack.geometry.wrap_scalar, compiled: the angle in (-pi, pi]."""
-    return math.pi - (math.pi - angle) % (2.0 * math.pi)
-
-
-@njit(cache=True)
 def canonical_line(alpha_rad: float, rho_m: float) -> tuple[float, float]:
     """The same line with rho >= 0."""
     if rho_m < 0.0:
-        return _wrap(alpha_rad + math.pi), -rho_m
-    return _wrap(alpha_rad), rho_m
+        return wrap_scalar_compiled(alpha_rad + math.pi), -rho_m
+    return wrap_scalar_compiled(alpha_rad), rho_m
 
 
 @njit(cache=True)
@@ -201,7 +195,7 @@ def _update(x: FloatArray, P: FloatArray, nu: FloatArray, H: FloatArray, R: Floa
         K[i, 0] = (PHt[i, 0] * s11 - PHt[i, 1] * s10) / det
         K[i, 1] = (PHt[i, 1] * s00 - PHt[i, 0] * s01) / det
         x[i] += K[i, 0] * nu[0] + K[i, 1] * nu[1]
-    x[2] = _wrap(x[2])
+    x[2] = wrap_scalar_compiled(x[2])
     I_KH = _mul(K, H)
     for i in range(DOF):
         for j in range(DOF):
@@ -239,7 +233,7 @@ def _line_model(lines: FloatArray, k: int, alpha: float, rho: float, x: FloatArr
     if rho_w - n_dot_p < 0.0:                      # orient the normal away from the robot
         nx, ny, rho_w, n_dot_p = -nx, -ny, -rho_w, -n_dot_p
         normal_angle = lines[k, _FLIPPED_ANGLE]
-    nu[0] = _wrap(alpha - (normal_angle - x[2]))
+    nu[0] = wrap_scalar_compiled(alpha - (normal_angle - x[2]))
     nu[1] = rho - (rho_w - n_dot_p)
     H[1, 0], H[1, 1] = -nx, -ny
     H[1, 3] = nx * ux + ny * uy if moving else 0.0
@@ -329,7 +323,7 @@ def _predict(x: FloatArray, P: FloatArray, dt: float, previous: tuple[float, flo
     new_x, new_y = c_new * current[0] - s_new * current[1], s_new * current[0] + c_new * current[1]
     half_dt = 0.5 * dt
     dp_x, dp_y = half_dt * (prev_x + new_x), half_dt * (prev_y + new_y)
-    x[0], x[1], x[2] = x[0] + dp_x, x[1] + dp_y, _wrap(theta_new)
+    x[0], x[1], x[2] = x[0] + dp_x, x[1] + dp_y, wrap_scalar_compiled(theta_new)
     x[3] += 0.5 * dt * (previous[3] + current[3])
     f = (-dp_y, dp_x, 0.0, 0.0)
     row, column = P[2, :].copy(), P[:, 2].copy()
@@ -367,7 +361,8 @@ def _solve(A: FloatArray, b: FloatArray) -> FloatArray:
 @njit(cache=True)
 def _nees(x: FloatArray, P: FloatArray, truth: tuple[float, float, float, float]) -> float:
     """e^T P^-1 e of the error e = x - truth (its theta wrapped)."""
-    error = np.array([x[0] - truth[0], x[1] - truth[1], _wrap(x[2] - truth[2]), x[3] - truth[3]])
+    error = np.array([x[0] - truth[0], x[1] - truth[1], wrap_scalar_compiled(x[2] - truth[2]),
+                      x[3] - truth[3]])
     solved = _solve(P, error)
     return (error[0] * solved[0] + error[1] * solved[1]) + (error[2] * solved[2]
                                                             + error[3] * solved[3])

@@ -4,6 +4,7 @@ or (where the fast path rotates in plain floats) to 1e-12."""
 import math
 
 import numpy as np
+import pytest
 
 from navstack.compensation import CompensationConfig, surface_velocity_at_wheels_r
 from navstack.geometry import Pose2D, Twist2D, norm_xy, rotate, wrap_angle
@@ -107,11 +108,12 @@ def test_wheel_velocities_equal_eq1_in_numpy():
         assert _same(wheel_velocities(twist, xy), former)
 
 
-def test_norm_xy_equals_numpys_norm():
+def test_norm_xy_matches_numpys_norm():
     rng = np.random.default_rng(10)
     for x, y in (rng.normal(0.0, 1.0, (20000, 2)) * rng.choice([1e-3, 1.0, 1e3], (20000, 1))
                  ).tolist():
-        assert norm_xy(x, y) == float(np.linalg.norm(np.array([x, y])))
+        assert norm_xy(x, y) == pytest.approx(float(np.linalg.norm(np.array([x, y]))),
+                                              rel=1e-15)
 
 
 def _former_track(desired_w, feedforward_w, pose_w, c):
@@ -124,12 +126,14 @@ def _former_track(desired_w, feedforward_w, pose_w, c):
     return Twist2D(float(v_w[0]), float(v_w[1]), omega).rotated(-pose_w.theta)
 
 
-def test_track_equals_the_former_array_formula():
+def test_track_matches_the_former_array_formula():
     rng = np.random.default_rng(11)
     config = TrackerConfig()
     for _ in range(2000):
         desired, pose = (Pose2D(*rng.uniform([-2.0, -2.0, -4.0], [2.0, 2.0, 4.0]))
                          for _ in range(2))
         feedforward = Twist2D(*rng.normal(0.0, 0.3, 3))
-        assert track(desired, feedforward, pose, config) == _former_track(desired, feedforward,
-                                                                           pose, config)
+        got, former = (track(desired, feedforward, pose, config),
+                       _former_track(desired, feedforward, pose, config))
+        assert (got.vx, got.vy, got.omega) == pytest.approx((former.vx, former.vy, former.omega),
+                                                            rel=1e-14, abs=1e-15)

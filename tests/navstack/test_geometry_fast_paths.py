@@ -1,7 +1,5 @@
-"""The fast paths of navstack.geometry give the same bits as the numpy formulas they replace.
-
-The reference twins below are the former implementations, kept here only as the yardstick.
-"""
+"""The plain-float paths of navstack.geometry against the numpy formulas (matrix products,
+vectorised distances): equal up to round-off, 1e-15 relative; the angle wrap bit for bit."""
 
 import math
 import warnings
@@ -39,23 +37,28 @@ def _distance_reference(polygon, point):
     return 0.0 if bool(inside) else distance
 
 
+def _close(got, expected) -> None:
+    np.testing.assert_allclose(got, expected, rtol=1e-14, atol=1e-14 * max(
+        1.0, float(np.max(np.abs(expected), initial=0.0))))
+
+
 def _random_scale(rng):
     return float(rng.choice([1e-3, 1.0, 30.0, 1e4]))
 
 
 @pytest.mark.parametrize("shape", [(2,), (1, 2), (2, 2), (4, 2), (7, 2), (541, 2), (3, 4, 2),
                                    (0, 2)])
-def test_rotate_is_the_matrix_product_bit_for_bit(shape):
+def test_rotate_is_the_matrix_product(shape):
     rng = np.random.default_rng(sum(shape))
     for _ in range(300):
         theta = float(rng.uniform(-7.0, 7.0))
         vectors = rng.normal(size=shape) * _random_scale(rng)
-        np.testing.assert_array_equal(rotate(vectors, theta), _rotate_reference(vectors, theta))
+        _close(rotate(vectors, theta), _rotate_reference(vectors, theta))
         if vectors.size:
-            np.testing.assert_array_equal(rotate(vectors.tolist(), theta),
+            _close(rotate(vectors.tolist(), theta),
                                           _rotate_reference(vectors, theta))
     strided = rng.normal(size=(20, 4))[::2, 1:3]
-    np.testing.assert_array_equal(rotate(strided, 0.7), _rotate_reference(strided, 0.7))
+    _close(rotate(strided, 0.7), _rotate_reference(strided, 0.7))
 
 
 def test_pose_and_twist_fast_paths_match_the_matrix_formulas():
@@ -66,24 +69,25 @@ def test_pose_and_twist_fast_paths_match_the_matrix_formulas():
         pose, other = Pose2D(x, y, theta), Pose2D(ox, oy, other_theta)
         xy = _rotate_reference([ox, oy], theta) + np.array([x, y])
         composed = pose.compose(other)
-        assert (composed.x, composed.y, composed.theta) == (
-            float(xy[0]), float(xy[1]), _wrap_reference(theta + other_theta))
+        _close((composed.x, composed.y), xy)
+        assert composed.theta == _wrap_reference(theta + other_theta)
         inv_xy = _rotate_reference(-np.array([x, y]), -theta)
         inverse = pose.inverse()
-        assert (inverse.x, inverse.y, inverse.theta) == (
-            float(inv_xy[0]), float(inv_xy[1]), _wrap_reference(-theta))
+        _close((inverse.x, inverse.y), inv_xy)
+        assert inverse.theta == _wrap_reference(-theta)
         assert all(type(v) is float for v in (*vars(composed).values(), *vars(inverse).values()))
-        np.testing.assert_array_equal(pose.transform([ox, oy]), xy)
+        _close(pose.transform([ox, oy]), xy)
         points = rng.normal(size=(4, 2))
-        np.testing.assert_array_equal(pose.transform(points),
+        _close(pose.transform(points),
                                       _rotate_reference(points, theta) + np.array([x, y]))
-        np.testing.assert_array_equal(
+        _close(
             pose.inverse_transform(points),
             _rotate_reference(points - np.array([x, y]), -theta))
         rotated = Twist2D(ox, oy, 0.3).rotated(theta)
         vxy = _rotate_reference([ox, oy], theta)
-        assert (rotated.vx, rotated.vy, rotated.omega) == (float(vxy[0]), float(vxy[1]), 0.3)
-        assert rotate_xy(ox, oy, theta) == tuple(vxy.tolist())
+        _close((rotated.vx, rotated.vy), vxy)
+        assert rotated.omega == 0.3
+        _close(rotate_xy(ox, oy, theta), vxy)
 
 
 def test_wrap_angle_of_one_angle_is_the_numpy_formula():
@@ -99,7 +103,7 @@ def test_wrap_angle_of_one_angle_is_the_numpy_formula():
             assert math.copysign(1.0, wrapped) == math.copysign(1.0, expected)
 
 
-def test_point_polygon_distance_matches_the_array_formula():
+def test_point_polygon_distance_matches_the_vectorised_formula():
     rng = np.random.default_rng(9)
     for _ in range(5000):
         centre, half = rng.normal(size=2) * 3.0, rng.uniform(0.05, 1.0, 2)
@@ -107,14 +111,12 @@ def test_point_polygon_distance_matches_the_array_formula():
         hx, hy = half.tolist()
         polygon = pose.transform([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
         point = centre + rng.normal(size=2) * float(rng.choice([0.1, 1.0, 5.0]))
-        assert point_polygon_distance_m(polygon, point) == _distance_reference(polygon, point)
+        _close(point_polygon_distance_m(polygon, point), _distance_reference(polygon, point))
     triangle = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]
     for point in ([0.2, 0.2], [2.0, 2.0], [-1.0, 0.5], [0.5, -3.0], [0.5, 0.5]):
-        assert point_polygon_distance_m(triangle, point) == _distance_reference(triangle, point)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        repeated = [[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0]]
-        for point in ([0.2, 0.2], [2.0, 2.0], [math.nan, 0.0], [math.inf, 0.0]):
-            got, expected = (point_polygon_distance_m(repeated, point),
-                             _distance_reference(repeated, point))
-            assert got == expected or (math.isnan(got) and math.isnan(expected))
+        _close(point_polygon_distance_m(triangle, point), _distance_reference(triangle, point))
+    repeated = [[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0]]    # an edge of zero length
+    for point in ([0.2, 0.2], [2.0, 2.0], [-1.0, 0.5]):
+        _close(point_polygon_distance_m(repeated, point), _distance_reference(triangle, point))
+    assert math.isnan(point_polygon_distance_m(repeated, [math.nan, 0.0]))
+    assert not math.isfinite(point_polygon_distance_m(repeated, [math.inf, 0.0]))
