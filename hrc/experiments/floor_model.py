@@ -19,10 +19,12 @@ from hrc.world.physics import MovingFloorWorld
 from hrc.world.sensors import SensorsConfig, SimulatedSensors
 from navstack.geometry import Pose2D, Twist2D
 from navstack.sensing.belt_perception import BeltPerception, BeltPerceptionConfig
+from navstack.sensing.belt_speed import BeltSpeedEstimate
 from navstack.surface import Belt, Surface
 
 SENSING_MODES = ("ideal", "sensed")
 EDGE_INDEX = {"alpha": 0, "beta": 1}
+EdgeState = tuple[tuple[float, ...], tuple[float, ...]]     # (offsets m, sigmas m) of the edges
 
 
 class FloorModel(Protocol):
@@ -76,21 +78,30 @@ class SensedFloor:
                                          perception)
         self._newest_stamp_s = -np.inf
         self._log: defaultdict[str, list] = defaultdict(list)
+        self._ticks: list[tuple[float, BeltSpeedEstimate, float, EdgeState]] = []
+        self._edge_state: tuple[int, EdgeState] = (-1, ((), ()))   # (revision, state)
 
     def update(self, t_s: float, world: MovingFloorWorld, pose_w: Pose2D,
                twist_w: Twist2D) -> Surface:
-        def wanted(camera: int) -> bool:          # the robot asks with its own pose estimate
-            return self.perception.wants_frame(camera, pose_w)
-
-        readings = self.sensors.poll(t_s, world.pose_w, world.twist_w, wanted)
-        for message in readings.belt_speed:
+        perception = self.perception
+        for message in self.sensors.belt_speed_messages(t_s):
             self._newest_stamp_s = max(self._newest_stamp_s, message.stamp_s)
-            self.perception.on_belt_speed(message)
-        for image in readings.images:
+            perception.on_belt_speed(message)
+        if self.sensors.frame_due(t_s):
+            self._take_frame(t_s, world, pose_w, twist_w)
+        self._ticks.append((t_s, perception.speed(t_s), self._newest_stamp_s,
+                            self._edges_now()))
+        return perception.surface(t_s)
+
+    def _take_frame(self, t_s: float, world: MovingFloorWorld, pose_w: Pose2D,
+                    twist_w: Twist2D) -> None:
+        """Render the cameras the robot asks for (with its own pose estimate), and fuse them;
+        the true pose is read from the world only when an image is rendered."""
+        cameras = self.perception.wanted_cameras(pose_w)
+        truth = (world.pose_w, world.twist_w) if cameras else (None, None)
+        for image in self.sensors.take_frame(t_s, cameras, *truth):
             self._record_image(image.camera, t_s, world,
                                self.perception.on_floor_image(image, pose_w, twist_w))
-        self._record_tick(t_s)
-        return self.perception.surface(t_s)
 
     def belt_speed(self, t_s: float) -> tuple[float, float]:
         estimate = self.perception.speed(t_s)
@@ -99,18 +110,14 @@ class SensedFloor:
     def belt_speed_fresh(self, t_s: float) -> bool:
         return self.perception.speed(t_s).fresh
 
-    def _record_tick(self, t_s: float) -> None:
-        speed = self.perception.speed(t_s)
+    def _edges_now(self) -> EdgeState:
+        """(offsets, sigmas) of the edges, rebuilt only after an edge update."""
         edges = self.perception.edge_estimator
-        log = self._log
-        log["sense_t_s"].append(t_s)
-        log["speed_estimate_m_s"].append(speed.speed_m_s)
-        log["speed_sigma_m_s"].append(speed.sigma_m_s)
-        log["speed_fresh"].append(speed.fresh)
-        log["speed_running"].append(speed.running)
-        log["newest_delivered_stamp_s"].append(self._newest_stamp_s)
-        log["edge_offset_m"].append(edges.offset_y_m.copy())
-        log["edge_sigma_m"].append(edges.sigma_m)            # a new array each time
+        revision, state = self._edge_state
+        if revision != edges.revision:
+            state = (tuple(edges.offset_y_m.tolist()), tuple(edges.sigma_m.tolist()))
+            self._edge_state = (edges.revision, state)
+        return state
 
     def _record_image(self, camera: int, t_s: float, world: MovingFloorWorld, result) -> None:
         log = self._log
@@ -128,7 +135,22 @@ class SensedFloor:
             log["flow_moving"].append(-1 if moving is None else int(moving))
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {name: np.asarray(values) for name, values in self._log.items()}
+        return {**self._tick_arrays(),
+                **{name: np.asarray(values) for name, values in self._log.items()}}
+
+    def _tick_arrays(self) -> dict[str, np.ndarray]:
+        """The per-control-cycle log: time, belt-speed estimate, newest delivered stamp, edges."""
+        if not self._ticks:
+            return {}
+        t_s, speeds, newest, edges = zip(*self._ticks, strict=True)
+        return {"sense_t_s": np.asarray(t_s),
+                "speed_estimate_m_s": np.asarray([e.speed_m_s for e in speeds]),
+                "speed_sigma_m_s": np.asarray([e.sigma_m_s for e in speeds]),
+                "speed_fresh": np.asarray([e.fresh for e in speeds]),
+                "speed_running": np.asarray([e.running for e in speeds]),
+                "newest_delivered_stamp_s": np.asarray(newest),
+                "edge_offset_m": np.asarray([offsets for offsets, _ in edges]),
+                "edge_sigma_m": np.asarray([sigmas for _, sigmas in edges])}
 
 
 def make_floor_model(sensing: str, truth: Surface, sensors: SensorsConfig,

@@ -16,8 +16,10 @@ with s(t) the true belt speed of the :class:`SpeedSchedule` and q the encoder re
 
 and a packet whose arrival falls in the outage window ``[outage_start, outage_start + outage)``
 is lost. Sequence numbers count every sample sent, so gaps show the losses. Every random number
-comes from the generator passed in, three per sample in stamp order, so the stream is the same
-for a seed whatever the polling rate.
+comes from the generator passed in, three per sample in stamp order (n_k, the loss draw, j_k),
+so the stream is the same for a seed whatever the polling rate. The link takes its samples a
+block ahead, in one loop (their stamps are fixed, and the generator serves the link alone);
+each message then waits on the link until its arrival time, which is never before its stamp.
 """
 
 from __future__ import annotations
@@ -67,12 +69,16 @@ def quantise(value: float, quantum: float) -> float:
 class BeltEncoderLink:
     """Samples the true belt speed and delivers the messages as the robot would receive them."""
 
+    BLOCK = 64          # samples put on the link at once (about 2 s at 30 Hz)
+
     def __init__(self, config: BeltEncoderConfig, schedule: SpeedSchedule,
                  rng: np.random.Generator) -> None:
         self.config = config
         self.schedule = schedule
         self._rng = rng
-        self._next_seq = 0
+        self._next_seq = 0                  # samples taken by the last poll's time
+        self._next_stamp_s = self.stamp_of(0)
+        self._queued = 0                    # samples already put on the link (a block ahead)
         self._last_arrival_s = -math.inf
         self._last_poll_s = -math.inf
         self._in_flight: list[tuple[float, int, BeltSpeedMessage]] = []  # heap by arrival
@@ -86,29 +92,35 @@ class BeltEncoderLink:
         """Sender time of sample ``seq``: ``seq / rate_hz`` (no accumulated rounding)."""
         return seq / self.config.rate_hz
 
-    def _send(self, seq: int) -> None:
-        """Take sample ``seq`` and put it on the link (or lose it)."""
+    def _send_block(self) -> None:
+        """Take the next ``BLOCK`` samples and put them on the link (or lose them)."""
         c, rng = self.config, self._rng
-        stamp = self.stamp_of(seq)
-        noise, loss_draw, jitter = rng.standard_normal(), rng.random(), rng.standard_normal()
-        speed = quantise(self.schedule.speed_at(stamp), c.quantum_m_s) + c.speed_noise_m_s * noise
-        arrival = stamp + max(0.0, c.latency_s + c.jitter_s * jitter)
-        if not c.reorder:
-            arrival = max(arrival, self._last_arrival_s)
-        if loss_draw < c.packet_loss or c.in_outage(arrival):
-            return
-        self._last_arrival_s = arrival
-        heapq.heappush(self._in_flight, (arrival, seq, BeltSpeedMessage(stamp, speed, seq)))
+        for seq in range(self._queued, self._queued + self.BLOCK):
+            stamp = self.stamp_of(seq)
+            noise, loss_draw, jitter = rng.standard_normal(), rng.random(), rng.standard_normal()
+            speed = (quantise(self.schedule.speed_at(stamp), c.quantum_m_s)
+                     + c.speed_noise_m_s * noise)
+            arrival = stamp + max(0.0, c.latency_s + c.jitter_s * jitter)
+            if not c.reorder:
+                arrival = max(arrival, self._last_arrival_s)
+            if loss_draw < c.packet_loss or c.in_outage(arrival):
+                continue
+            self._last_arrival_s = arrival
+            heapq.heappush(self._in_flight, (arrival, seq, BeltSpeedMessage(stamp, speed, seq)))
+        self._queued += self.BLOCK
 
     def poll(self, t_s: float) -> list[BeltSpeedMessage]:
         """Messages arriving in (previous poll, t_s], in arrival order (not always stamp order)."""
         if t_s < self._last_poll_s:
             raise ValueError(f"poll: time went backwards ({t_s:g} s < {self._last_poll_s:g} s)")
         self._last_poll_s = t_s
-        while self.stamp_of(self._next_seq) <= t_s:
-            self._send(self._next_seq)
+        while self._next_stamp_s <= t_s:
             self._next_seq += 1
+            self._next_stamp_s = self.stamp_of(self._next_seq)
+        while self._queued < self._next_seq:
+            self._send_block()
+        in_flight = self._in_flight
         arrived = []
-        while self._in_flight and self._in_flight[0][0] <= t_s:
-            arrived.append(heapq.heappop(self._in_flight)[2])
+        while in_flight and in_flight[0][0] <= t_s:
+            arrived.append(heapq.heappop(in_flight)[2])
         return arrived

@@ -28,7 +28,8 @@ T_f(x_W, y_W); belt b shows its slatted texture (darker, with dark seams across 
 fixed to the belt surface, T_b(x_B - d_b(t), y_B) with d_b(t) = ``schedule.distance_at(t)``, so
 it moves with the belt. The belt's coverage of a sample is a linear ramp one sample wide
 across each boundary (an exact box filter for straight edges), so the edge position is
-rendered without quantisation. Then::
+rendered without quantisation; the belt is blended over the floor, ``T += c_b (T_b - T)``, by a
+compiled loop over the samples (a belt whose strip misses the view is skipped). Then::
 
     I = clip(g V(r) A[G_sigma * T] + o + N(0, sigma_n^2))   rounded to uint8
 
@@ -38,7 +39,8 @@ over each pixel's samples, a per-image gain g and offset o drawn uniformly from 
 Gaussian pixel noise. With ``exposure_s > 0`` the samples are averaged over the exposure
 (motion blur), the camera moving with the given twist. Textures are periodic tiles drawn once
 from the generator passed in (band-limited 1/f noise by FFT); texture coordinates are affine in
-the pixel coordinates, so each tile is sampled by one ``cv2.warpAffine`` (bilinear, wrapping).
+the pixel coordinates, so each tile is sampled by one ``cv2.warpAffine`` (bilinear), on a copy
+of the tile repeated past its end so that a view never wraps (wrapping per pixel is slow).
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
@@ -150,9 +153,27 @@ def belt_texture(config: FloorCameraConfig, rng: np.random.Generator) -> np.ndar
     return (c.belt_grey + c.belt_texture_grey * tile + profile[None, :]).astype(np.float32)
 
 
-def _coverage(distance_inside_m: np.ndarray, sample_m: float) -> np.ndarray:
-    """Fraction of a sample of width ``sample_m`` inside a boundary at signed distance d."""
-    return np.clip(np.float32(0.5) + distance_inside_m * np.float32(1.0 / sample_m), 0.0, 1.0)
+@njit(cache=True)
+def _coverage(distance_inside_m: float, inverse_sample_m: float) -> float:
+    """Fraction of a sample of width h inside a boundary at signed distance d:
+    ``clip(0.5 + d / h, 0, 1)`` (an unbounded side, d = inf, covers it wholly)."""
+    return min(max(0.5 + distance_inside_m * inverse_sample_m, 0.0), 1.0)
+
+
+@njit(cache=True)
+def _blend_belt(image: np.ndarray, grey: np.ndarray, fine_to_b: np.ndarray, width_m: float,
+                start_m: float, end_m: float, sample_m: float) -> None:
+    """``image += c (grey - image)`` at every supersampled pixel (u, v), c the belt's coverage
+    of the sample at (x_B, y_B) = fine_to_b (u, v, 1): the product of the four boundary ramps
+    ``0 <= y_B <= width``, ``start <= x_B <= end``."""
+    inverse_h = 1.0 / sample_m
+    for v in range(image.shape[0]):
+        for u in range(image.shape[1]):
+            x_b = fine_to_b[0, 0] * u + fine_to_b[0, 1] * v + fine_to_b[0, 2]
+            y_b = fine_to_b[1, 0] * u + fine_to_b[1, 1] * v + fine_to_b[1, 2]
+            across = _coverage(y_b, inverse_h) * _coverage(width_m - y_b, inverse_h)
+            along = _coverage(x_b - start_m, inverse_h) * _coverage(end_m - x_b, inverse_h)
+            image[v, u] += across * along * (grey[v, u] - image[v, u])   # c = 0: unchanged
 
 
 class FloorCamera:
@@ -174,9 +195,17 @@ class FloorCamera:
         view_px = config.image_px + 2 * margin_px
         self._fine = CameraModel(view_px * config.supersample,
                                  config.field_of_view_m * view_px / config.image_px)
-        rows, cols = np.mgrid[0:self._fine.image_px, 0:self._fine.image_px]
-        self._grid = np.stack([cols, rows, np.ones_like(cols)]).astype(np.float32)
+        # each tile repeated past its end, far enough that the texels of one view lie inside
+        # it without wrapping (see _sample): the view spans at most sqrt(2) times its side
+        reach = math.sqrt(2.0) * (self._fine.image_px - 1) * self._fine.m_per_px
+        pad = 2 * math.ceil(reach / config.texture_m_per_px) + 4
+        self._floor_extended = np.pad(self.floor_tile, ((0, pad), (0, pad)), mode="wrap")
+        self._belt_extended = np.pad(self.belt_tile, ((0, pad), (0, pad)), mode="wrap")
+        size = config.texture_tile_px                 # the tiles: views of their extensions
+        self.floor_tile = self._floor_extended[:size, :size]
+        self.belt_tile = self._belt_extended[:size, :size]
         self._vignette = self._vignetting()
+        self._mount_poses_r = config.mount_poses_r
 
     def _vignetting(self) -> np.ndarray:
         n = self.config.image_px
@@ -194,52 +223,76 @@ class FloorCamera:
 
     def camera_poses_w(self, robot_pose_w: Pose2D) -> tuple[Pose2D, ...]:
         """Poses in W of the camera frames C of all mounts."""
-        return tuple(robot_pose_w.compose(m) for m in self.config.mount_poses_r)
+        return tuple(robot_pose_w.compose(m) for m in self._mount_poses_r)
 
     def _fine_to_w(self, camera_pose_w: Pose2D) -> FloatArray:
-        """2x3 affine map: supersampled pixel (u, v, 1) -> point in W (m)."""
-        origin_c = self._fine.pixel_to_camera(np.zeros(2))
-        linear_c = self._fine.pixel_vector_to_camera(np.eye(2)).T     # columns: d/du, d/dv
-        linear_w = rotation(camera_pose_w.theta) @ linear_c
-        return np.column_stack([linear_w, camera_pose_w.transform(origin_c)])
+        """2x3 affine map: supersampled pixel (u, v, 1) -> point in W (m).
 
-    def _sample(self, tile: np.ndarray, fine_to_m: FloatArray) -> np.ndarray:
+        In C the pixel is at ``((c - v) s, (c - u) s)`` (module docstring); rotated by theta
+        into W and shifted by the camera position.
+        """
+        c, s = self._fine.centre_px, self._fine.m_per_px
+        cos, sin = math.cos(camera_pose_w.theta), math.sin(camera_pose_w.theta)
+        return np.array([[sin * s, -cos * s, camera_pose_w.x + (cos - sin) * (c * s)],
+                         [-cos * s, -sin * s, camera_pose_w.y + (sin + cos) * (c * s)]])
+
+    def _sample(self, tile: np.ndarray, extended: np.ndarray,
+                fine_to_m: FloatArray) -> np.ndarray:
         """The tile (one texel = texture_m_per_px) sampled where ``fine_to_m`` maps each
-        supersampled pixel (bilinear, periodic)."""
+        supersampled pixel (bilinear, periodic); ``extended``: the tile repeated past its end.
+
+        The map's offset is taken modulo the tile, and the view then spans the texels
+        [low, high] along each axis. If low >= 1 the extended tile holds them all (the view
+        may run over the tile's far edge); if low < 1 the offset moves on by one tile. Only
+        if even that does not fit (a tile smaller than the view) is the tile wrapped pixel
+        by pixel (``BORDER_WRAP``: the same texels, more slowly).
+        """
         size = self.config.texture_tile_px
         matrix = fine_to_m / self.config.texture_m_per_px
         matrix[:, 2] = np.mod(matrix[:, 2], size)
         n = self._fine.image_px
-        return cv2.warpAffine(tile, matrix, (n, n), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+        low = matrix[:, 2] + (n - 1) * np.minimum(matrix[:, :2], 0.0).sum(axis=1)
+        shift = np.where(low < 1.0, float(size), 0.0)
+        high = matrix[:, 2] + shift + (n - 1) * np.maximum(matrix[:, :2], 0.0).sum(axis=1)
+        if (low + shift).min() >= 1.0 and high.max() + 2.0 < min(extended.shape):
+            matrix[:, 2] += shift
+            return cv2.warpAffine(extended, matrix, (n, n), flags=flags,
+                                  borderMode=cv2.BORDER_REPLICATE)
+        return cv2.warpAffine(np.ascontiguousarray(tile), matrix, (n, n), flags=flags,
                               borderMode=cv2.BORDER_WRAP)
 
-    def _belt_layer(self, index: int, belt: Belt, fine_to_w: FloatArray,
-                    t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """(coverage 0-1, grey) of belt ``index`` at the supersampled pixels, or None."""
-        w_to_b = belt.frame_w.inverse()
-        fine_to_b = rotation(w_to_b.theta) @ fine_to_w
-        fine_to_b[:, 2] += w_to_b.position
-        x_b, y_b = np.tensordot(fine_to_b.astype(np.float32), self._grid, axes=1)
-        h = self._fine.m_per_px
-        cover = _coverage(y_b, h) * _coverage(belt.width_m - y_b, h)
-        if math.isfinite(belt.start_m) or math.isfinite(belt.end_m):
-            with np.errstate(invalid="ignore"):
-                cover *= _coverage(x_b - belt.start_m, h) * _coverage(belt.end_m - x_b, h)
-        if not cover.any():
-            return None
-        fine_to_tex = fine_to_b.copy()
-        fine_to_tex[:, 2] += self.belt_tile_shift_m[index] - [belt.speed.distance_at(t_s), 0.0]
-        return cover, self._sample(self.belt_tile, fine_to_tex)
+    def _fine_to_b(self, belt: Belt, fine_to_w: FloatArray) -> FloatArray:
+        """2x3 affine map: supersampled pixel (u, v, 1) -> point in the belt's frame B (m)."""
+        frame = belt.frame_w
+        shifted = fine_to_w.copy()
+        shifted[:, 2] -= (frame.x, frame.y)
+        return rotation(-frame.theta) @ shifted
+
+    def _may_cover(self, belt: Belt, fine_to_b: FloatArray) -> bool:
+        """Whether the belt may cover a sample: the view's corners (B is affine in (u, v)) are
+        not all beyond one boundary by half a sample."""
+        last = self._fine.image_px - 1
+        corners = fine_to_b @ np.array([[0.0, last, 0.0, last], [0.0, 0.0, last, last],
+                                        [1.0, 1.0, 1.0, 1.0]])
+        (x_low, y_low), (x_high, y_high) = corners.min(axis=1), corners.max(axis=1)
+        half = 0.5 * self._fine.m_per_px
+        return (y_high > -half and y_low < belt.width_m + half
+                and x_high > belt.start_m - half and x_low < belt.end_m + half)
 
     def _render_fine(self, camera_pose_w: Pose2D, t_s: float) -> np.ndarray:
         """Grey levels at the supersampled points, before blur, lighting and noise."""
         fine_to_w = self._fine_to_w(camera_pose_w)
-        image = self._sample(self.floor_tile, fine_to_w)
+        image = self._sample(self.floor_tile, self._floor_extended, fine_to_w)
         for i, belt in enumerate(self.surface.belts):
-            layer = self._belt_layer(i, belt, fine_to_w, t_s)
-            if layer is not None:
-                cover, grey = layer
-                image += cover * (grey - image)
+            fine_to_b = self._fine_to_b(belt, fine_to_w)
+            if not self._may_cover(belt, fine_to_b):
+                continue
+            fine_to_tex = fine_to_b.copy()
+            fine_to_tex[:, 2] += self.belt_tile_shift_m[i] - [belt.speed.distance_at(t_s), 0.0]
+            grey = self._sample(self.belt_tile, self._belt_extended, fine_to_tex)
+            _blend_belt(image, grey, fine_to_b, belt.width_m, belt.start_m, belt.end_m,
+                        self._fine.m_per_px)
         return image
 
     def _exposure(self, camera_pose_w: Pose2D, t_s: float,
@@ -282,9 +335,10 @@ class FloorCamera:
         """One image from every mount (or those ``wanted(i)`` asks for); ``robot_twist_w``:
         base velocity in W (for motion blur)."""
         images = []
-        for i, pose in enumerate(self.camera_poses_w(robot_pose_w)):
+        for i, mount in enumerate(self._mount_poses_r):
             if wanted is not None and not wanted(i):
                 continue
+            pose = robot_pose_w.compose(mount)
             twist = None
             if robot_twist_w is not None:
                 rx, ry = pose.x - robot_pose_w.x, pose.y - robot_pose_w.y
@@ -292,4 +346,3 @@ class FloorCamera:
                 twist = Twist2D(robot_twist_w.vx - w * ry, robot_twist_w.vy + w * rx, w)
             images.append(FloorImage(t_s, i, self.render(pose, t_s, twist)))
         return tuple(images)
-

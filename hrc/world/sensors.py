@@ -2,12 +2,14 @@
 
 The off-board belt encoder streams over the wireless link (30 Hz, :mod:`belt_encoder`); the
 four downward cameras take a frame together at 6 Hz (:mod:`floor_camera`). ``poll`` is called
-every control cycle and returns what has arrived since the last call.
+every control cycle and returns what has arrived since the last call; its parts
+(``belt_speed_messages``, ``frame_due``, ``take_frame``) let a caller choose the cameras first
+and read the robot's true pose only when an image is rendered.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,12 +47,37 @@ class SimulatedSensors:
         self._frame_period_s = config.floor_camera.period_s
         self._next_frame_s = 0.0
 
+    @property
+    def camera_count(self) -> int:
+        return len(self.cameras.config.mounts_r)
+
     def poll(self, t_s: float, robot_pose_w: Pose2D, robot_twist_w: Twist2D,
              wanted: Callable[[int], bool] | None = None) -> SensorReadings:
         """What arrived since the last call; of a frame, only the cameras ``wanted(i)`` asks
         for are rendered (the robot would not look at the others)."""
         images: tuple[FloorImage, ...] = ()
-        if t_s + 1e-9 >= self._next_frame_s:
-            images = self.cameras.capture(robot_pose_w, t_s, robot_twist_w, wanted)
-            self._next_frame_s += self._frame_period_s
-        return SensorReadings(tuple(self.encoder.poll(t_s)), images)
+        if self.frame_due(t_s):
+            cameras = [i for i in range(self.camera_count) if wanted is None or wanted(i)]
+            images = self.take_frame(t_s, cameras, robot_pose_w, robot_twist_w)
+        return SensorReadings(self.belt_speed_messages(t_s), images)
+
+    def belt_speed_messages(self, t_s: float) -> tuple[BeltSpeedMessage, ...]:
+        """The encoder messages that arrived since the last call."""
+        return tuple(self.encoder.poll(t_s))
+
+    def frame_due(self, t_s: float) -> bool:
+        """Whether the cameras take a frame at ``t_s`` (one per call of :meth:`take_frame`)."""
+        return t_s + 1e-9 >= self._next_frame_s
+
+    def take_frame(self, t_s: float, cameras: Sequence[int], robot_pose_w: Pose2D | None,
+                   robot_twist_w: Twist2D | None) -> tuple[FloorImage, ...]:
+        """The frame that is due: the images of ``cameras`` (in mount order; the true robot pose
+        and twist are needed only if there is one), and the frame clock moves on."""
+        images: tuple[FloorImage, ...] = ()
+        if cameras:
+            if robot_pose_w is None:
+                raise ValueError("take_frame: expected the robot pose to render an image")
+            wanted = frozenset(cameras)
+            images = self.cameras.capture(robot_pose_w, t_s, robot_twist_w, wanted.__contains__)
+        self._next_frame_s += self._frame_period_s
+        return images

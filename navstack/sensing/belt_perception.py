@@ -15,12 +15,13 @@ Per wheel "on the belt?" then follows from this estimated map and the pose estim
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import Pose2D, Twist2D
+from navstack.geometry import Pose2D, Twist2D, wrap_scalar
 from navstack.sensing.belt_edge import (
     BeltEdgeConfig,
     BeltEdgeEstimator,
@@ -78,13 +79,22 @@ class BeltPerception:
         self._pose_cov = np.diag([config.pose_sigma_m**2, config.pose_sigma_m**2,
                                   config.pose_sigma_rad**2])
         self._largest_pose_variance = max(config.pose_sigma_m, config.pose_sigma_rad) ** 2
+        self._surface: tuple[Belt, float, Surface] | None = None     # (belt, speed, surface)
 
     def on_belt_speed(self, message: BeltSpeedMessage) -> bool:
         return self.speed_estimator.update(message)
 
     def camera_pose_w(self, camera: int, robot_pose_w: Pose2D) -> Pose2D:
+        """Pose in W of the camera's frame C: the mount (x, y) in R, the robot's heading."""
+        theta = robot_pose_w.theta
+        x, y = self._mount_w(camera, robot_pose_w, math.cos(theta), math.sin(theta))
+        return Pose2D(x, y, wrap_scalar(theta))
+
+    def _mount_w(self, camera: int, robot_pose_w: Pose2D, cos: float,
+                 sin: float) -> tuple[float, float]:
+        """Position in W of a camera mount; (cos, sin) of the robot's heading."""
         x, y = self.config.camera_mounts_r[camera]
-        return robot_pose_w.compose(Pose2D(x, y, 0.0))
+        return robot_pose_w.x + (cos * x - sin * y), robot_pose_w.y + (sin * x + cos * y)
 
     def wants_frame(self, camera: int, robot_pose_w: Pose2D) -> bool:
         """Whether a frame from ``camera`` at this pose is of any use: always while optic flow
@@ -94,6 +104,17 @@ class BeltPerception:
             return True
         pose = self.camera_pose_w(camera, robot_pose_w)
         return self.edge_estimator.could_update(self.camera, pose, self._largest_pose_variance)
+
+    def wanted_cameras(self, robot_pose_w: Pose2D) -> list[int]:
+        """The cameras whose frames at this pose :meth:`wants_frame` would ask for."""
+        mounts = self.config.camera_mounts_r
+        if self.config.optic_flow.enabled:
+            return list(range(len(mounts)))
+        c, s = math.cos(robot_pose_w.theta), math.sin(robot_pose_w.theta)
+        could_update = self.edge_estimator.could_update_xy
+        return [i for i in range(len(mounts))
+                if could_update(self.camera, *self._mount_w(i, robot_pose_w, c, s),
+                                self._largest_pose_variance)]
 
     def on_floor_image(self, image: FloorImage, robot_pose_w: Pose2D,
                        robot_twist_w: Twist2D) -> ImageResult:
@@ -113,8 +134,15 @@ class BeltPerception:
         return self.speed_estimator.estimate(t_s)
 
     def surface(self, t_s: float) -> Surface:
-        """The floor as the robot believes it at ``t_s``, for Algorithm 1."""
+        """The floor as the robot believes it at ``t_s``, for Algorithm 1 (the same object as
+        last time while neither the edges nor the speed estimate have changed)."""
         belt = self.edge_estimator.estimated_belt()
-        speed = SpeedSchedule.constant(self.speed(t_s).speed_m_s)
-        return Surface((Belt(belt.frame_w, belt.width_m, speed, belt.start_m, belt.end_m,
-                             belt.name),))
+        speed_m_s = self.speed(t_s).speed_m_s
+        cached = self._surface
+        if cached is not None and cached[0] is belt and cached[1] == speed_m_s:
+            return cached[2]
+        speed = SpeedSchedule.constant(speed_m_s)
+        surface = Surface((Belt(belt.frame_w, belt.width_m, speed, belt.start_m, belt.end_m,
+                                belt.name),))
+        self._surface = (belt, speed_m_s, surface)
+        return surface

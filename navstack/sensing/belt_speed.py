@@ -46,8 +46,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
 from navstack.sensing.messages import BeltSpeedMessage
@@ -96,17 +94,27 @@ class BeltSpeedEstimate:
     running: bool           # belt judged moving
 
 
-def _transition(dt_s: float) -> np.ndarray:
-    return np.array([[1.0, dt_s], [0.0, 1.0]])
+Covariance = tuple[float, float, float, float]     # 2 x 2 matrix (p_vv, p_va, p_av, p_aa)
 
 
-def _process_noise(q_j: float, dt_s: float) -> np.ndarray:
-    return q_j * np.array([[dt_s**3 / 3.0, dt_s**2 / 2.0], [dt_s**2 / 2.0, dt_s]])
+def _predict_covariance(p: Covariance, q_j: float, dt_s: float) -> Covariance:
+    """``F P F^T + q_j [[dt^3/3, dt^2/2], [dt^2/2, dt]]`` with F = [[1, dt], [0, 1]], written
+    out entry by entry (plain floats: it runs for every encoder sample)."""
+    p_vv, p_va, p_av, p_aa = p
+    fp_vv, fp_va = p_vv + dt_s * p_av, p_va + dt_s * p_aa          # F P (second row: P's)
+    half_dt2 = dt_s**2 / 2.0
+    return (fp_vv + fp_va * dt_s + q_j * (dt_s**3 / 3.0), fp_va + q_j * half_dt2,
+            p_av + p_aa * dt_s + q_j * half_dt2, p_aa + q_j * dt_s)
 
 
-def _sandwich(a: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """``A P A^T`` of 2 x 2 matrices (numpy's product: it rounds as BLAS does, with FMA)."""
-    return a.dot(p).dot(a.T)
+def _joseph_update(p: Covariance, k_v: float, k_a: float, r: float) -> Covariance:
+    """``(I - K H) P (I - K H)^T + r K K^T`` with H = [1, 0], K = [k_v, k_a], entry by entry."""
+    p_vv, p_va, p_av, p_aa = p
+    a_vv = 1.0 - k_v                                                 # A = I - K H
+    ap_vv, ap_va = a_vv * p_vv, a_vv * p_va                          # A P
+    ap_av, ap_aa = p_av - k_a * p_vv, p_aa - k_a * p_va
+    return (ap_vv * a_vv + r * (k_v * k_v), ap_vv * -k_a + ap_va + r * (k_v * k_a),
+            ap_av * a_vv + r * (k_a * k_v), ap_av * -k_a + ap_aa + r * (k_a * k_a))
 
 
 def extrapolate_speed(speed_m_s: float, accel_m_s2: float, horizon_s: float) -> float:
@@ -120,8 +128,9 @@ class BeltSpeedEstimator:
 
     def __init__(self, config: BeltSpeedEstimatorConfig | None = None) -> None:
         self.config = config or BeltSpeedEstimatorConfig()
-        self._v, self._a = 0.0, 0.0    # state x = [v, a], floats: only P needs matrix products
-        self._P = np.diag([self.config.prior_sigma_m_s**2, self.config.accel_sigma_m_s2**2])
+        self._v, self._a = 0.0, 0.0    # state x = [v, a]
+        self._P: Covariance = (self.config.prior_sigma_m_s**2, 0.0, 0.0,
+                               self.config.accel_sigma_m_s2**2)
         self._estimate: tuple[float, BeltSpeedEstimate] | None = None   # (t_s, estimate(t_s))
         self._stamp_s = -math.inf
         self._running = False
@@ -152,32 +161,27 @@ class BeltSpeedEstimator:
     def _restart(self, z_m_s: float) -> None:
         c = self.config
         self._v, self._a = float(z_m_s), 0.0
-        self._P = np.diag([c.meas_noise_m_s**2, c.accel_sigma_m_s2**2])
+        self._P = (c.meas_noise_m_s**2, 0.0, 0.0, c.accel_sigma_m_s2**2)
         self._violations = 0
 
     def _predict(self, dt_s: float) -> None:
         v, a = self._v, self._a
         v_next = extrapolate_speed(v, a, dt_s)
         self._v, self._a = v_next, a if v_next != 0.0 or v == 0.0 else 0.0
-        self._P = (_sandwich(_transition(dt_s), self._P)
-                   + _process_noise(self.config.jerk_psd_m2_s5, dt_s))
+        self._P = _predict_covariance(self._P, self.config.jerk_psd_m2_s5, dt_s)
 
     def _correct(self, z_m_s: float) -> None:
         c = self.config
         r = c.meas_noise_m_s**2
         nu = float(z_m_s) - self._v
-        (p_vv, p_va), (p_av, p_aa) = self._P.tolist()
+        p_vv, p_va, p_av, p_aa = self._P
         if self._change_detected(nu / math.sqrt(p_vv + r)):
             p_vv += nu**2
             p_aa = max(p_aa, c.accel_sigma_m_s2**2)
             self.changes_detected += 1
         k_v, k_a = p_vv / (p_vv + r), p_av / (p_vv + r)          # K = P H^T / S
         self._v, accel = self._v + k_v * nu, self._a + k_a * nu
-        # A = I - K H, entry by entry as numpy's eye(2) - outer(K, H) rounds them (0.0 - k_a)
-        a_matrix = np.array([[1.0 - k_v, 0.0], [0.0 - k_a, 1.0]])
-        p = np.array([[p_vv, p_va], [p_av, p_aa]])
-        self._P = _sandwich(a_matrix, p) + np.array([[r * (k_v * k_v), r * (k_v * k_a)],
-                                                     [r * (k_a * k_v), r * (k_a * k_a)]])
+        self._P = _joseph_update((p_vv, p_va, p_av, p_aa), k_v, k_a, r)
         self._a = min(max(accel, -c.max_accel_m_s2), c.max_accel_m_s2)
 
     def _stop_at_zero(self, v_before_m_s: float) -> None:
@@ -216,8 +220,8 @@ class BeltSpeedEstimator:
         age = max(0.0, t_s - self._stamp_s)
         h = min(age, c.max_extrapolation_s)
         v, a = self._v, self._a
-        j = np.array([1.0, h])
-        variance = (float(j.dot(self._P).dot(j)) + c.jerk_psd_m2_s5 * h**3 / 3.0
+        p_vv, p_va, p_av, p_aa = self._P                          # [1 h] P [1 h]^T
+        variance = (p_vv + h * p_av + (p_va + h * p_aa) * h + c.jerk_psd_m2_s5 * h**3 / 3.0
                     + c.hold_psd_m2_s3 * (age - h))
         estimate = BeltSpeedEstimate(extrapolate_speed(v, a, h), math.sqrt(variance), a,
                                      self._stamp_s, age, age <= c.stale_after_s, self._running)

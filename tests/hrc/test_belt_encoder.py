@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hrc.world.belt_encoder import BeltEncoderConfig, BeltEncoderLink
+from hrc.world.belt_encoder import BeltEncoderConfig, BeltEncoderLink, quantise
 from navstack.errors import ConfigError
 from navstack.surface import SpeedSchedule
 
@@ -107,6 +107,30 @@ def test_same_seed_same_stream_whatever_the_poll_rate():
     messages_a = [m for _, m in a]
     assert messages_a == [m for _, m in b]
     assert messages_a != [m for _, m in c]
+
+
+def test_samples_use_the_generator_three_scalar_draws_each_in_stamp_order():
+    """The link takes its samples a block ahead; they are still those of n_k, loss draw, j_k
+    drawn from the generator sample after sample, each delivered once it has arrived."""
+    config = BeltEncoderConfig(packet_loss=0.1, jitter_s=0.04)
+    schedule = SpeedSchedule.stop_and_restart(BELT_SPEED, 2.0, 4.0)
+    received, link = _collect(config, 10.0, seed=7, schedule=schedule)
+    rng, expected = np.random.default_rng(7), {}
+    for seq in range(link.sent):                     # more than one block of samples
+        stamp = seq / config.rate_hz
+        noise, loss_draw, jitter = rng.standard_normal(), rng.random(), rng.standard_normal()
+        speed = (quantise(schedule.speed_at(stamp), config.quantum_m_s)
+                 + config.speed_noise_m_s * noise)
+        arrival = stamp + max(0.0, config.latency_s + config.jitter_s * jitter)
+        if loss_draw >= config.packet_loss:
+            expected[seq] = (stamp, speed, arrival)
+    assert link.sent > 2 * BeltEncoderLink.BLOCK
+    assert len(received) > 250
+    for t, msg in received:
+        stamp, speed, arrival = expected[msg.seq]
+        assert (msg.stamp_s, msg.speed_m_s) == (stamp, speed)
+        assert arrival <= t < arrival + 0.01 + 1e-12          # polled at 100 Hz
+    assert {m.seq for _, m in received} == {s for s, (_, _, a) in expected.items() if a <= 10.0}
 
 
 def test_irregular_polls_and_time_only_forward():

@@ -8,7 +8,12 @@ import pytest
 
 from hrc.world.belt_encoder import BeltEncoderConfig, BeltEncoderLink
 from navstack.errors import ConfigError
-from navstack.sensing.belt_speed import BeltSpeedEstimator, BeltSpeedEstimatorConfig
+from navstack.sensing.belt_speed import (
+    BeltSpeedEstimator,
+    BeltSpeedEstimatorConfig,
+    _joseph_update,
+    _predict_covariance,
+)
 from navstack.sensing.messages import BeltSpeedMessage
 from navstack.surface import SpeedSchedule
 
@@ -171,3 +176,22 @@ def test_before_any_data():
 def test_config_rejects_inverted_hysteresis():
     with pytest.raises(ConfigError, match="running_off_m_s"):
         BeltSpeedEstimatorConfig(running_on_m_s=0.005, running_off_m_s=0.008)
+
+
+def test_covariance_steps_are_the_matrix_equations():
+    """The filter's covariance, written out entry by entry, against the matrix forms
+    F P F^T + Q and (I - K H) P (I - K H)^T + r K K^T."""
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        a = rng.normal(size=(2, 2))
+        p = a @ a.T * 1e-4
+        dt, q_j, r = rng.uniform(0.01, 0.2), 1e-4, 0.0017**2
+        f = np.array([[1.0, dt], [0.0, 1.0]])
+        q = q_j * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+        predicted = np.reshape(_predict_covariance(tuple(p.ravel()), q_j, dt), (2, 2))
+        assert predicted == pytest.approx(f @ p @ f.T + q, rel=1e-12, abs=1e-18)
+        k = p[:, 0] / (p[0, 0] + r)
+        i_kh = np.eye(2) - np.outer(k, [1.0, 0.0])
+        updated = np.reshape(_joseph_update(tuple(p.ravel()), k[0], k[1], r), (2, 2))
+        assert updated == pytest.approx(i_kh @ p @ i_kh.T + r * np.outer(k, k), rel=1e-9,
+                                        abs=1e-18)
