@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= results
 
-.PHONY: run test lint bench clean
+.PHONY: run test lint bench clean clean-kernels
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,5 +34,10 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/factory.py
 	$(BIN)/python benchmarks/prediction.py
 
-clean:
+# numba's cache of a compiled kernel is keyed on its own file only: after editing a kernel
+# that another module's kernel calls, drop the caches so that the callers are compiled again
+clean-kernels:
+	find hrc navstack -name '*.nbi' -delete -o -name '*.nbc' -delete
+
+clean: clean-kernels
 	rm -rf $(VENV) $(OUT)
