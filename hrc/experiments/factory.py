@@ -256,9 +256,9 @@ class FactoryRun:
         obstacles = None if points is None else Obstacles(self._car_outlines(ekf.p_b_m),
                                                           points)
         floor_vx, floor_vy = surface.velocities_at([(estimate.x, estimate.y)], t_s)[0]
+        P = ekf.P                                       # a copy: read once
         return Observation(
-            t_s=t_s, pose_w=estimate,
-            position_sigma_m=float(np.sqrt(max(ekf.P[0, 0], ekf.P[1, 1]))),
+            t_s=t_s, pose_w=estimate, position_sigma_m=math.sqrt(max(P[0, 0], P[1, 1])),
             p_b_m=ekf.p_b_m, belt_speed_m_s=speed,
             belt_speed_fresh=self.loop.floor.belt_speed_fresh(t_s),
             floor_velocity_w=(floor_vx, floor_vy),
@@ -286,7 +286,7 @@ class FactoryRun:
 
     def _check_safety(self, t_s: float, pose_w: Pose2D, footprint_w: np.ndarray,
                       true_p_b_m: float) -> None:
-        hit = self.layout.footprint_conflict(pose_w, p_b_m=true_p_b_m) or ""
+        hit = self.layout.footprint_conflict(pose_w, self._footprint_r, true_p_b_m) or ""
         gap = math.inf
         if self.worker is not None:
             gap = self.worker.gap_m(footprint_w)
