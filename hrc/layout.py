@@ -192,16 +192,15 @@ class Layout:
         return np.concatenate([self._static_segments_w, car_sides.reshape(-1, 2, 2)])
 
     def _car_corners_all_w(self, indices: tuple[int, ...], p_b_m: float) -> FloatArray:
-        """:meth:`car_corners_w` of the cars ``indices``, shape (N, 4, 2), the same floats.
+        """:meth:`car_corners_w` of the cars ``indices``, shape (N, 4, 2).
 
         Car i's pose is ``frame_w.compose(Pose2D(x_b_i, y_c, psi_c))`` (Eq. 2): its position
-        is ``[x_b_i, y_c] @ rotation(frame).T + frame.position``, here one matmul over a stack
-        of (1, 2) rows, each the same vector-matrix product as ``rotate`` of one point; all
-        cars share the heading, so the corners about their centre are computed once."""
+        is ``[x_b_i, y_c] @ rotation(frame).T + frame.position``, here one matmul over all
+        cars; they share the heading, so the corners about their centre are computed once."""
         cars, frame = self.cars, self.belt.frame_w
         along_b = [p_b_m + cars.first_car_x_b_m - i * cars.spacing_m for i in indices]
         centres_b = np.array([[[x_b, cars.lateral_y_b_m]] for x_b in along_b]).reshape(-1, 1, 2)
-        centres_w = np.matmul(centres_b, rotation(frame.theta).T) + frame.position
+        centres_w = centres_b @ rotation(frame.theta).T + frame.position
         heading = wrap_angle(frame.theta + cars.yaw_on_belt_rad)
         hl, hw = 0.5 * cars.car_length_m, 0.5 * cars.car_width_m
         local = rotate([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]], heading)

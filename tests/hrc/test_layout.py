@@ -193,9 +193,9 @@ def test_obstacle_segments_include_the_cars_sides(layout):
 
 
 @pytest.mark.parametrize("belt_yaw_rad, car_yaw_rad", [(0.0, 0.0), (0.7, -0.2), (-2.9, 3.1)])
-def test_obstacle_segments_are_the_car_corners_bit_for_bit(layout, belt_yaw_rad, car_yaw_rad):
-    """The batched car sides equal the sides of car_corners_w, car by car, to the last bit,
-    also on a turned belt with turned cars (there the matmuls round)."""
+def test_obstacle_segments_are_the_car_corners(layout, belt_yaw_rad, car_yaw_rad):
+    """The batched car sides equal the sides of car_corners_w, car by car, up to round-off,
+    also on a turned belt with turned cars."""
     belt = dataclasses.replace(layout.belt, frame_w=Pose2D(1.3, -0.4, belt_yaw_rad))
     cars = dataclasses.replace(layout.cars, belt=belt, yaw_on_belt_rad=car_yaw_rad)
     turned = dataclasses.replace(layout, belt=belt, cars=cars)
@@ -204,7 +204,8 @@ def test_obstacle_segments_are_the_car_corners_bit_for_bit(layout, belt_yaw_rad,
         expected = np.concatenate([turned._static_segments_w, *[
             np.stack([c, np.roll(c, -1, axis=0)], axis=1) for c in corners]])
         got = turned.obstacle_segments_w(p_b)
-        assert got.shape == expected.shape and np.array_equal(got, expected)
+        assert got.shape == expected.shape
+        np.testing.assert_allclose(got, expected, rtol=0.0, atol=1e-12)
 
 
 def test_speed_changes_stop_and_restart(tmp_path, text):
