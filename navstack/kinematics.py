@@ -23,9 +23,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
-from navstack.geometry import FloatArray, Twist2D, wrap_scalar
+from navstack.geometry import FloatArray, Twist2D, wrap_scalar_compiled
 from navstack.robot import SwerveGeometry
 
 FLIP_WEIGHT_CURRENT = 0.6
@@ -50,15 +51,19 @@ class WheelStates:
 
 def wheel_velocities(twist_r: Twist2D, wheel_xy_m: ArrayLike) -> FloatArray:
     """Eq. 1: velocity (m/s, in R) of each wheel's steering axis, shape (N, 2)."""
-    xy = np.asarray(wheel_xy_m, dtype=float).tolist()
-    return np.array(wheel_velocities_xy(twist_r, xy)).reshape(-1, 2)
+    xy = np.asarray(wheel_xy_m, dtype=float).reshape(-1, 2)
+    return eq1_wheel_velocities(twist_r.vx, twist_r.vy, twist_r.omega, xy)
 
 
-def wheel_velocities_xy(twist_r: Twist2D, wheel_xy_m: list[list[float]]
-                        ) -> list[tuple[float, float]]:
-    """:func:`wheel_velocities` as floats, wheel positions given as [x, y] floats (per cycle)."""
-    vx, vy, omega = twist_r.vx, twist_r.vy, twist_r.omega
-    return [(vx - omega * y, vy + omega * x) for x, y in wheel_xy_m]
+@njit(cache=True)
+def eq1_wheel_velocities(vx: float, vy: float, omega: float, wheel_xy_m: FloatArray
+                         ) -> FloatArray:
+    """:func:`wheel_velocities` of the twist (vx, vy, omega), wheel positions (N, 2)."""
+    velocities = np.empty((wheel_xy_m.shape[0], 2))
+    for i in range(wheel_xy_m.shape[0]):
+        velocities[i, 0] = vx - omega * wheel_xy_m[i, 1]
+        velocities[i, 1] = vy + omega * wheel_xy_m[i, 0]
+    return velocities
 
 
 def limit_wheel_speeds(wheel_velocities_r: ArrayLike, max_speed_m_s: float) -> FloatArray:
@@ -67,23 +72,20 @@ def limit_wheel_speeds(wheel_velocities_r: ArrayLike, max_speed_m_s: float) -> F
     One common factor keeps the direction of the body motion: slower, not a different path.
     """
     v = np.asarray(wheel_velocities_r, dtype=float)
-    factor = _speed_factor(v.reshape(-1, 2).tolist(), max_speed_m_s)
-    return v if factor is None else v * factor
+    return limited_wheel_speeds(v.reshape(-1, 2), max_speed_m_s).reshape(v.shape)
 
 
-def limit_wheel_speeds_xy(wheel_velocities_r: list[tuple[float, float]],
-                          max_speed_m_s: float) -> list[tuple[float, float]]:
-    """:func:`limit_wheel_speeds` of (x, y) floats per wheel: the same floats."""
-    factor = _speed_factor(wheel_velocities_r, max_speed_m_s)
-    if factor is None:
-        return wheel_velocities_r
-    return [(x * factor, y * factor) for x, y in wheel_velocities_r]
-
-
-def _speed_factor(velocities: list, max_speed_m_s: float) -> float | None:
-    """The common factor that brings the fastest wheel to the limit (None: none is over it)."""
-    fastest = max([0.0] + [math.sqrt(x * x + y * y) for x, y in velocities])
-    return None if fastest <= max_speed_m_s else max_speed_m_s / fastest
+@njit(cache=True)
+def limited_wheel_speeds(wheel_velocities_r: FloatArray, max_speed_m_s: float) -> FloatArray:
+    """:func:`limit_wheel_speeds` of (N, 2) velocities: a new array, scaled by the factor that
+    brings the fastest wheel to the limit if one is over it."""
+    fastest = 0.0
+    for i in range(wheel_velocities_r.shape[0]):
+        x, y = wheel_velocities_r[i, 0], wheel_velocities_r[i, 1]
+        fastest = max(fastest, math.sqrt(x * x + y * y))
+    if fastest <= max_speed_m_s:
+        return wheel_velocities_r.copy()
+    return wheel_velocities_r * (max_speed_m_s / fastest)
 
 
 def select_setpoints(wheel_velocities_r: ArrayLike, current_steer_rad: ArrayLike,
@@ -97,42 +99,47 @@ def select_setpoints(wheel_velocities_r: ArrayLike, current_steer_rad: ArrayLike
     """
     v = np.asarray(wheel_velocities_r, dtype=float).reshape(-1, 2)
     wheels = len(v)
-    steer, rate = flip_rule(v.tolist(), per_wheel(current_steer_rad, wheels),
+    steer, rate = flip_rule(v, per_wheel(current_steer_rad, wheels),
                             per_wheel(last_target_rad, wheels), wheel_radius_m, min_speed_m_s)
-    return WheelSetpoints(np.array(steer), np.array(rate))
+    return WheelSetpoints(steer, rate)
 
 
-def flip_rule(wheel_velocities_r: list[tuple[float, float]], current_rad: list[float],
-              last_rad: list[float], wheel_radius_m: float, min_speed_m_s: float
-              ) -> tuple[list[float], list[float]]:
-    """:func:`select_setpoints` on velocities and angles as float lists, (x, y) per wheel:
-    (steering angles, drive rates) as float lists, for the controller's cycle."""
-    steer, rate = [], []
-    for (vx, vy), current, last in zip(wheel_velocities_r, current_rad, last_rad, strict=True):
+@njit(cache=True)
+def flip_rule(wheel_velocities_r: FloatArray, current_rad: FloatArray, last_rad: FloatArray,
+              wheel_radius_m: float, min_speed_m_s: float) -> tuple[FloatArray, FloatArray]:
+    """:func:`select_setpoints` on velocities (N, 2) and angles (N,) as float arrays:
+    (steering angles, drive rates), for the controller's cycle."""
+    wheels = wheel_velocities_r.shape[0]
+    steer, rate = np.empty(wheels), np.empty(wheels)
+    for i in range(wheels):
+        vx, vy = wheel_velocities_r[i, 0], wheel_velocities_r[i, 1]
+        current, last = current_rad[i], last_rad[i]
         phi_i = math.atan2(vy, vx)
         speed = math.sqrt(vx * vx + vy * vy)
         if speed < min_speed_m_s:
-            steer.append(last)
-            rate.append((vx * math.cos(last) + vy * math.sin(last)) / wheel_radius_m)
+            steer[i] = last
+            rate[i] = (vx * math.cos(last) + vy * math.sin(last)) / wheel_radius_m
             continue
-        best = None                                     # (cost, angle, sign), first one on ties
-        for angle, sign in ((phi_i, 1.0), (wrap_scalar(phi_i + math.pi), -1.0)):
-            turn = abs(wrap_scalar(angle - current))
+        best_cost, angle, sign = math.inf, phi_i, 1.0     # the first one on ties
+        for candidate, candidate_sign in ((phi_i, 1.0), (wrap_scalar_compiled(phi_i + math.pi),
+                                                         -1.0)):
+            turn = abs(wrap_scalar_compiled(candidate - current))
             if turn <= 0.5 * math.pi + 1e-9:
                 cost = (FLIP_WEIGHT_CURRENT * turn
-                        + FLIP_WEIGHT_LAST_TARGET * abs(wrap_scalar(angle - last)))
-                if best is None or cost < best[0]:
-                    best = (cost, angle, sign)
-        _, angle, sign = best if best is not None else (0.0, phi_i, 1.0)
-        steer.append(angle)
-        rate.append(sign * speed / wheel_radius_m)
+                        + FLIP_WEIGHT_LAST_TARGET * abs(wrap_scalar_compiled(candidate - last)))
+                if cost < best_cost:
+                    best_cost, angle, sign = cost, candidate, candidate_sign
+        steer[i] = angle
+        rate[i] = sign * speed / wheel_radius_m
     return steer, rate
 
 
-def per_wheel(values: ArrayLike, wheels: int) -> list[float]:
-    """Values given per wheel (or one for all) as a list of floats, one per wheel."""
+def per_wheel(values: ArrayLike, wheels: int) -> FloatArray:
+    """Values given per wheel (or one for all) as a float array, one per wheel."""
     array = np.asarray(values, dtype=float)
-    return (array if array.shape == (wheels,) else np.broadcast_to(array, (wheels,))).tolist()
+    if array.shape == (wheels,) and array.flags.c_contiguous:
+        return array
+    return np.ascontiguousarray(np.broadcast_to(array, (wheels,)))
 
 
 def wheel_velocities_from_states(steer_rad: ArrayLike, drive_rate_rad_s: ArrayLike,
@@ -167,7 +174,7 @@ class TwistFromWheels:
         vx, vy, omega = self._pinv @ np.asarray(wheel_velocities_r, dtype=float).reshape(-1)
         return Twist2D(float(vx), float(vy), float(omega))
 
-    def from_stacked(self, velocities_r: list[float]) -> Twist2D:
-        """:meth:`from_velocities` of [v_1x, v_1y, ..., v_Nx, v_Ny] floats: the same twist."""
-        vx, vy, omega = (self._pinv @ np.array(velocities_r)).tolist()
-        return Twist2D(vx, vy, omega)
+    @property
+    def pseudo_inverse(self) -> FloatArray:
+        """The (3, 2N) least-squares inverse of Eq. 1 stacked (for compiled kernels)."""
+        return self._pinv

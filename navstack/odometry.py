@@ -11,6 +11,9 @@ surface velocity back, v_r = v_odom + v_surf; for a swerve base straddling an ed
 per wheel, at each contact point, before the least-squares inverse of Eq. 1::
 
     v_i = r_w theta_dot_i (cos psi_i, sin psi_i) + R(theta)^T v_surf^W(p_i)
+
+Eq. 4 and the inverse run as one compiled kernel (:func:`rectified_twist`) on the surface's
+belts as arrays (``Surface.belt_arrays``), with the surface laws of :mod:`navstack.surface`.
 """
 
 from __future__ import annotations
@@ -18,11 +21,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
-from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle
-from navstack.kinematics import TwistFromWheels, WheelStates
+from navstack.geometry import FloatArray, Pose2D, Twist2D, rotate, wrap_angle
+from navstack.kinematics import TwistFromWheels, WheelStates, per_wheel
 from navstack.robot import SwerveGeometry
-from navstack.surface import Surface
+from navstack.surface import Surface, belt_velocities, segment_velocity
 
 
 class RectifiedOdometry:
@@ -30,25 +34,45 @@ class RectifiedOdometry:
 
     def __init__(self, geometry: SwerveGeometry) -> None:
         self.geometry = geometry
-        self._twist_from_wheels = TwistFromWheels(geometry)
-        self._wheel_xy_list = geometry.wheel_xy_m.tolist()
+        self._pinv = TwistFromWheels(geometry).pseudo_inverse
+        self._wheel_xy_m = np.ascontiguousarray(geometry.wheel_xy_m, dtype=float)
 
     def twist_r(self, wheels: WheelStates, surface: Surface, pose_w: Pose2D,
                 t_s: float) -> Twist2D:
-        c, s = math.cos(pose_w.theta), math.sin(pose_w.theta)
-        points_w = [(pose_w.x + c * x - s * y, pose_w.y + s * x + c * y)
-                    for x, y in self._wheel_xy_list]
-        radius = self.geometry.wheel_radius_m
-        stacked = []        # Eq. 4 per wheel in floats: v_i = rolling + surface (in R), x and y
-        for psi, rate, (surf_x, surf_y) in zip(np.asarray(wheels.steer_rad, float).tolist(),
-                                               np.asarray(wheels.drive_rate_rad_s,
-                                                          float).tolist(),
-                                               surface.velocities_at(points_w, t_s),
-                                               strict=True):
-            speed = rate * radius
-            stacked += (speed * math.cos(psi) + c * surf_x + s * surf_y,
-                        speed * math.sin(psi) + c * surf_y - s * surf_x)
-        return self._twist_from_wheels.from_stacked(stacked)
+        wheel_count = len(self._wheel_xy_m)
+        strips, knots = surface.belt_arrays
+        return Twist2D(*rectified_twist(
+            pose_w.x, pose_w.y, pose_w.theta, self._wheel_xy_m,
+            per_wheel(wheels.steer_rad, wheel_count), per_wheel(wheels.drive_rate_rad_s,
+                                                                wheel_count),
+            self.geometry.wheel_radius_m, self._pinv, t_s, strips, knots))
+
+
+@njit(cache=True)
+def rectified_twist(x_w: float, y_w: float, theta: float, wheel_xy_m: FloatArray,
+                    steer_rad: FloatArray, drive_rate_rad_s: FloatArray, wheel_radius_m: float,
+                    pseudo_inverse: FloatArray, t_s: float, strips: FloatArray,
+                    knots: FloatArray) -> tuple[float, float, float]:
+    """Eq. 4 per wheel, then the least-squares inverse of Eq. 1: (v_x, v_y, omega) in R.
+
+    Wheel i's contact point is at ``p + R(theta) r_i`` in W; the floor velocity there (the
+    first belt holding it: :func:`navstack.surface.segment_velocity` of a zero-length segment)
+    is rotated into R and added to the rolling velocity ``r_w theta_dot_i (cos psi_i,
+    sin psi_i)``; the stacked velocities are multiplied by ``pseudo_inverse``.
+    """
+    floor_w = belt_velocities(strips, knots, t_s)
+    c, s = math.cos(theta), math.sin(theta)
+    twist = np.zeros(3)
+    for i in range(wheel_xy_m.shape[0]):
+        x, y = wheel_xy_m[i, 0], wheel_xy_m[i, 1]
+        surf_x, surf_y = segment_velocity(strips, floor_w, x_w + c * x - s * y,
+                                          y_w + s * x + c * y, 1.0, 0.0, 0.0)
+        speed = drive_rate_rad_s[i] * wheel_radius_m
+        v_x = speed * math.cos(steer_rad[i]) + c * surf_x + s * surf_y      # Eq. 4, in R
+        v_y = speed * math.sin(steer_rad[i]) + c * surf_y - s * surf_x
+        for row in range(3):
+            twist[row] += pseudo_inverse[row, 2 * i] * v_x + pseudo_inverse[row, 2 * i + 1] * v_y
+    return twist[0], twist[1], twist[2]
 
 
 def integrate_twist(pose_w: Pose2D, twist_r: Twist2D, dt_s: float) -> Pose2D:

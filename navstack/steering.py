@@ -13,6 +13,7 @@ set-point is followed with a lag of d / k = 0.18 s.)
     psi_dot_cmd = kp * e + kd * de/dt,   e = wrap(psi_target - psi)
 
 whose ramp lag is about 1 / kp. Both are registered by name for configs: ``steering_loop = "pd"``.
+Each cycle of a loop, for all wheels, is one compiled kernel.
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from numba import njit
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, wrap_scalar
+from navstack.geometry import FloatArray, wrap_scalar_compiled
 
 
 class SteeringLoop(Protocol):
@@ -40,11 +42,6 @@ class SteeringLoop(Protocol):
     def rate_command(self, target_rad: FloatArray, measured_rad: FloatArray,
                      dt_s: float) -> FloatArray: ...
 
-    def rate_command_list(self, target_rad: list[float], measured_rad: list[float],
-                          dt_s: float) -> list[float]:
-        """:meth:`rate_command` on float lists, one per wheel: the same floats."""
-        ...
-
 
 @dataclass(frozen=True)
 class SpringDamperConfig(StrictConfig):
@@ -58,30 +55,35 @@ class SpringDamperSteering:
 
     def __init__(self, config: SpringDamperConfig, wheels: int = 4) -> None:
         self.config = config
-        self._rate = [0.0] * wheels
+        self._rate = np.zeros(wheels)
 
     @property
     def ramp_lag_s(self) -> float:
         return self.config.damping / self.config.spring
 
     def reset(self, steer_rad: FloatArray) -> None:
-        self._rate = [0.0] * np.asarray(steer_rad, dtype=float).size
+        self._rate = np.zeros(np.asarray(steer_rad, dtype=float).size)
 
     def rate_command(self, target_rad: FloatArray, measured_rad: FloatArray,
                      dt_s: float) -> FloatArray:
-        target, measured = _per_wheel(target_rad, measured_rad)
-        return np.array(self.rate_command_list(target, measured, dt_s))
-
-    def rate_command_list(self, target_rad: list[float], measured_rad: list[float],
-                          dt_s: float) -> list[float]:
         c = self.config
-        rates = []
-        for target, measured, rate in zip(target_rad, measured_rad, self._rate, strict=True):
-            accel = (c.spring * wrap_scalar(target - measured) - c.damping * rate) \
-                / c.virtual_mass
-            rates.append(rate + accel * dt_s)
-        self._rate = rates
-        return list(rates)
+        target, measured = _per_wheel(target_rad, measured_rad)
+        self._rate = spring_damper_rates(target, measured, self._rate, c.spring, c.damping,
+                                         c.virtual_mass, dt_s)
+        return self._rate.copy()
+
+
+@njit(cache=True)
+def spring_damper_rates(target_rad: FloatArray, measured_rad: FloatArray, rate: FloatArray,
+                        spring: float, damping: float, virtual_mass: float,
+                        dt_s: float) -> FloatArray:
+    """One step of the spring-damper loop per wheel: the new rate commands (a new array)."""
+    rates = np.empty(target_rad.shape[0])
+    for i in range(target_rad.shape[0]):
+        accel = (spring * wrap_scalar_compiled(target_rad[i] - measured_rad[i])
+                 - damping * rate[i]) / virtual_mass
+        rates[i] = rate[i] + accel * dt_s
+    return rates
 
 
 @dataclass(frozen=True)
@@ -95,7 +97,7 @@ class PDSteering:
 
     def __init__(self, config: PDConfig, wheels: int = 4) -> None:
         self.config = config
-        self._last_error: list[float] | None = None
+        self._last_error: FloatArray | None = None
 
     @property
     def ramp_lag_s(self) -> float:
@@ -107,27 +109,34 @@ class PDSteering:
     def rate_command(self, target_rad: FloatArray, measured_rad: FloatArray,
                      dt_s: float) -> FloatArray:
         target, measured = _per_wheel(target_rad, measured_rad)
-        return np.array(self.rate_command_list(target, measured, dt_s))
-
-    def rate_command_list(self, target_rad: list[float], measured_rad: list[float],
-                          dt_s: float) -> list[float]:
-        kp, kd = self.config.kp, self.config.kd
-        error = [wrap_scalar(target - measured)
-                 for target, measured in zip(target_rad, measured_rad, strict=True)]
-        if self._last_error is None:
-            d_error = [0.0] * len(error)
-        else:
-            d_error = [wrap_scalar(e - last) / dt_s
-                       for e, last in zip(error, self._last_error, strict=True)]
-        self._last_error = error
-        return [kp * e + kd * d for e, d in zip(error, d_error, strict=True)]
+        last = self._last_error
+        rates, self._last_error = pd_rates(target, measured, target if last is None else last,
+                                           last is not None, self.config.kp, self.config.kd,
+                                           dt_s)
+        return rates
 
 
-def _per_wheel(target_rad: FloatArray, measured_rad: FloatArray) -> tuple[list, list]:
-    """Target and measured angles broadcast to one float list each, one per wheel."""
-    target, measured = np.broadcast_arrays(np.asarray(target_rad, dtype=float),
-                                           np.asarray(measured_rad, dtype=float))
-    return target.reshape(-1).tolist(), measured.reshape(-1).tolist()
+@njit(cache=True)
+def pd_rates(target_rad: FloatArray, measured_rad: FloatArray, last_error: FloatArray,
+             has_last: bool, kp: float, kd: float, dt_s: float) -> tuple[FloatArray, FloatArray]:
+    """One step of the PD loop per wheel: (rate commands, angle errors); the error derivative
+    is zero without a last error (``has_last`` false)."""
+    rates, errors = np.empty(target_rad.shape[0]), np.empty(target_rad.shape[0])
+    for i in range(target_rad.shape[0]):
+        errors[i] = wrap_scalar_compiled(target_rad[i] - measured_rad[i])
+        d_error = wrap_scalar_compiled(errors[i] - last_error[i]) / dt_s if has_last else 0.0
+        rates[i] = kp * errors[i] + kd * d_error
+    return rates, errors
+
+
+def _per_wheel(target_rad: FloatArray, measured_rad: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Target and measured angles broadcast to one flat float array each, one per wheel."""
+    target, measured = np.asarray(target_rad, dtype=float), np.asarray(measured_rad, dtype=float)
+    if target.ndim == 1 and target.shape == measured.shape:
+        return target, measured
+    target, measured = np.broadcast_arrays(target, measured)
+    return (np.ascontiguousarray(target).reshape(-1),
+            np.ascontiguousarray(measured).reshape(-1))
 
 
 @dataclass(frozen=True)

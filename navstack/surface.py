@@ -222,9 +222,7 @@ class Belt:
     def _strip_floats(self) -> tuple[float, float, float, float, float, float, float]:
         """x, y of B in W, (cos, sin) of -theta (the rotation of ``to_belt_frame``), and
         width, start and end of the strip: what :func:`fraction_on_strip` reads."""
-        f = self.frame_w
-        return (float(f.x), float(f.y), math.cos(-f.theta), math.sin(-f.theta),
-                float(self.width_m), float(self.start_m), float(self.end_m))
+        return _strip_of(self)
 
     def velocity_w(self, t_s: float) -> FloatArray:
         """Velocity of the belt surface in W, m/s."""
@@ -423,14 +421,27 @@ class Surface:
 
     @cached_property
     def belt_arrays(self) -> BeltArrays:
-        """The belts as :class:`BeltArrays` (for the world's substep kernel)."""
-        n = len(self.belts)
-        knots = [belt.speed._knot_array for belt in self.belts]
-        strips = np.empty((n, 10))
-        padded = np.full((n, max((len(k) for k in knots), default=0), 2), math.inf)
-        for b, belt in enumerate(self.belts):
-            initial = belt.speed.initial_speed_m_s
-            strips[b] = (*belt._strip_floats, *belt._cos_sin, initial)
-            padded[b, :, 1] = knots[b][-1, 1] if len(knots[b]) else initial
-            padded[b, :len(knots[b])] = knots[b]
-        return BeltArrays(strips, padded)
+        """The belts as :class:`BeltArrays` (for the compiled kernels: the world's substep, and
+        the controller's and odometry's cycles on the robot's estimate, a new Surface each
+        cycle: hence plain floats here, not the belts' cached properties)."""
+        rows, knot_rows = [], []
+        for belt in self.belts:
+            theta, schedule = belt.frame_w.theta, belt.speed
+            rows.append((*_strip_of(belt), math.cos(theta), math.sin(theta),
+                         schedule.initial_speed_m_s))
+            knot_rows.append(schedule._knots if schedule.changes else ())
+        count = max(map(len, knot_rows), default=0)
+        strips = np.array(rows, dtype=float).reshape(-1, 10)
+        if count == 0:
+            return BeltArrays(strips, np.empty((len(rows), 0, 2)))
+        padded = [[*knots, *[(math.inf, knots[-1][1] if knots else row[9])] * (count - len(knots))]
+                  for knots, row in zip(knot_rows, rows, strict=True)]
+        return BeltArrays(strips, np.array(padded, dtype=float).reshape(len(rows), count, 2))
+
+
+def _strip_of(belt: Belt) -> tuple[float, float, float, float, float, float, float]:
+    """``Belt._strip_floats``: x, y of B in W, (cos, sin) of -theta (the rotation of
+    ``to_belt_frame``), and width, start and end of the strip."""
+    f = belt.frame_w
+    return (float(f.x), float(f.y), math.cos(-f.theta), math.sin(-f.theta),
+            float(belt.width_m), float(belt.start_m), float(belt.end_m))

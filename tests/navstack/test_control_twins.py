@@ -1,5 +1,5 @@
-"""The controller's float-list fast paths against their former numpy formulas: bit for bit,
-or (where the fast path rotates in plain floats) to 1e-12."""
+"""The controller's and odometry's compiled kernels against plain numpy / Python formulas: bit
+for bit, or (where the kernel rotates or sums in another order) to 1e-12."""
 
 import math
 
@@ -137,3 +137,37 @@ def test_track_matches_the_former_array_formula():
                        _former_track(desired, feedforward, pose, config))
         assert (got.vx, got.vy, got.omega) == pytest.approx((former.vx, former.vy, former.omega),
                                                             rel=1e-14, abs=1e-15)
+
+
+def test_controller_cycle_matches_its_steps_in_numpy():
+    """One compiled cycle (Eq. 1, Algorithm 1, limit, flip rule; steering loop; clip) against
+    the same steps from the public numpy functions and the surface's Python methods."""
+    from navstack.controller import ControllerConfig, SwerveController
+    from navstack.kinematics import limit_wheel_speeds, select_setpoints
+
+    rng = np.random.default_rng(12)
+    config = ControllerConfig()
+    comp, surface = config.compensation, _edge_surface()
+    controller, steering = SwerveController(G, config, surface), PDSteering(config.steering.pd)
+    last = np.zeros(4)
+    for _ in range(200):
+        pose = Pose2D(*rng.uniform([-1.0, -1.0, -4.0], [1.0, 1.0, 4.0]))
+        twist = Twist2D(*rng.normal(0.0, 0.5, 3))
+        wheels = WheelStates(rng.uniform(-3.0, 3.0, 4), np.zeros(4))
+        nominal = wheel_velocities(twist, G.wheel_xy_m)
+        centers_w = pose.transform(G.wheel_xy_m + nominal * comp.lookahead_s)
+        dirs = [(math.cos(h), math.sin(h)) for h in (wheels.steer_rad + pose.theta).tolist()]
+        v_w = surface.mean_velocities_along(centers_w.tolist(), dirs,
+                                            comp.contact_patch_length_m, 1.0 + comp.lookahead_s)
+        v_surf = rotate(np.array(v_w), -pose.theta)
+        targets = limit_wheel_speeds(nominal - v_surf, G.max_wheel_speed_m_s)
+        setpoints = select_setpoints(targets, wheels.steer_rad, last, G.wheel_radius_m,
+                                     config.min_wheel_speed_m_s)
+        last = setpoints.steer_rad
+        rates = np.clip(steering.rate_command(last, wheels.steer_rad, 0.04),
+                        -G.max_steer_rate_rad_s, G.max_steer_rate_rad_s)
+        cmd = controller.command(1.0, pose, twist, wheels, 0.04)
+        for got, expected in ((cmd.surface_velocity_r, v_surf), (cmd.steer_target_rad, last),
+                              (cmd.drive_rate_rad_s, setpoints.drive_rate_rad_s),
+                              (cmd.steer_rate_rad_s, rates)):
+            np.testing.assert_allclose(got, expected, rtol=0.0, atol=1e-9)

@@ -294,3 +294,17 @@ def test_the_kernels_on_belt_arrays_give_the_methods_floats(length_m):
     assert Surface().belt_arrays.strips.shape == (0, 10)
     assert segment_velocity(Surface().belt_arrays.strips, np.zeros((0, 2)), 0.0, 0.0, 1.0, 0.0,
                             length_m) == (0.0, 0.0)
+
+
+def test_belt_arrays_rows_and_knot_padding():
+    ramp = SpeedSchedule.ramp_on(0.2, 1.0, 2.0)
+    surface = Surface((Belt(Pose2D(1.0, 2.0, 0.3), 2.0, SpeedSchedule.constant(0.1)),
+                       Belt(Pose2D(-1.0, 5.0, -1.2), 2.5, ramp, start_m=-3.0, end_m=4.0)))
+    strips, knots = surface.belt_arrays
+    for row, belt in zip(strips.tolist(), surface.belts, strict=True):
+        assert row == [*belt._strip_floats, *belt._cos_sin, belt.speed.initial_speed_m_s]
+    assert knots.shape == (2, 2, 2)
+    assert knots[0].tolist() == [[math.inf, 0.1]] * 2         # no knots: padding at v_0
+    assert knots[1].tolist() == [list(k) for k in ramp._knots]
+    constant = Surface((Belt(Pose2D(), 1.0, SpeedSchedule.constant(0.3)),)).belt_arrays
+    assert constant.strips.shape == (1, 10) and constant.knots.shape == (1, 0, 2)
