@@ -15,6 +15,9 @@ alone asks for up to 150 deg: it keeps the far set-point while
 
 The inverse, for odometry, is the least-squares solution of Eq. 1 stacked for all wheels:
 A (v_x, v_y, omega)^T = [v_1x, v_1y, ..., v_4x, v_4y]^T with rows (1, 0, -y_i), (0, 1, x_i).
+
+Eq. 1, the speed limit and the flip rule are compiled kernels on (N, 2) / (N,) float arrays,
+which the controller's cycle kernel calls; the numpy functions here wrap them.
 """
 
 from __future__ import annotations
