@@ -150,17 +150,6 @@ def _mul(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 @njit(cache=True)
-def _mul_t(a: FloatArray, b: FloatArray) -> FloatArray:
-    """The matrix product a b^T of small matrices."""
-    out = np.zeros((a.shape[0], b.shape[0]))
-    for i in range(a.shape[0]):
-        for j in range(b.shape[0]):
-            for k in range(a.shape[1]):
-                out[i, j] += a[i, k] * b[j, k]
-    return out
-
-
-@njit(cache=True)
 def _hph(H: FloatArray, P: FloatArray, i: int, j: int) -> float:
     """Element (i, j) of H P H^T."""
     total = 0.0
@@ -189,7 +178,7 @@ def _update(x: FloatArray, P: FloatArray, nu: FloatArray, H: FloatArray, R: Floa
     s00, s01 = _hph(H, P, 0, 0) + R[0, 0], _hph(H, P, 0, 1) + R[0, 1]
     s10, s11 = _hph(H, P, 1, 0) + R[1, 0], _hph(H, P, 1, 1) + R[1, 1]
     det = s00 * s11 - s01 * s10
-    PHt = _mul_t(P, H)
+    PHt = _mul(P, H.T)
     K = np.empty((DOF, 2))
     for i in range(DOF):            # P H^T S^-1, S^-1 = [[s11, -s01], [-s10, s00]] / det S
         K[i, 0] = (PHt[i, 0] * s11 - PHt[i, 1] * s10) / det
@@ -200,7 +189,7 @@ def _update(x: FloatArray, P: FloatArray, nu: FloatArray, H: FloatArray, R: Floa
     for i in range(DOF):
         for j in range(DOF):
             I_KH[i, j] = (1.0 if i == j else 0.0) - I_KH[i, j]
-    joseph, noise = _mul_t(_mul(I_KH, P), I_KH), _mul_t(_mul(K, R), K)
+    joseph, noise = _mul(_mul(I_KH, P), I_KH.T), _mul(_mul(K, R), K.T)
     for i in range(DOF):
         for j in range(DOF):
             P[i, j] = joseph[i, j] + noise[i, j]

@@ -273,11 +273,11 @@ def _principal_axis_fit(grad_u: np.ndarray, grad_v: np.ndarray, size_px: int, ce
     ``band_px`` of the line ``n . (p - c) = offset``, weight w = (grad I . n)^2 (``grad_*``:
     row-major, size^2); not ok if the weights sum to 0 or fewer than 3 pixels are near.
 
-    Two passes: the weighted mean m = sum w p / sum w, then the scatter
-    S = sum w (p - m)(p - m)^T, whose principal axis (the eigenvector of its larger
-    eigenvalue) has the angle 0.5 atan2(2 S_uv, S_uu - S_vv).
+    From the weighted moments in one pass: the mean m = sum w p / sum w and the scatter
+    S = sum w (p - m)(p - m)^T = sum w p p^T - (sum w) m m^T, whose principal axis (the
+    eigenvector of its larger eigenvalue) has the angle 0.5 atan2(2 S_uv, S_uu - S_vv).
     """
-    total = sum_u = sum_v = 0.0
+    total = sum_u = sum_v = sum_uu = sum_uv = sum_vv = 0.0
     near = 0
     for v in range(size_px):
         for u in range(size_px):
@@ -288,21 +288,14 @@ def _principal_axis_fit(grad_u: np.ndarray, grad_v: np.ndarray, size_px: int, ce
                 total += weight
                 sum_u += weight * u
                 sum_v += weight * v
+                sum_uu += weight * u * u
+                sum_uv += weight * u * v
+                sum_vv += weight * v * v
                 near += 1
     if total <= 0.0 or near < 3:
         return False, 0.0, 0.0, 0.0
     mean_u, mean_v = sum_u / total, sum_v / total
-    s_uu = s_uv = s_vv = 0.0
-    for v in range(size_px):
-        for u in range(size_px):
-            if abs((u - centre_px) * normal_u + (v - centre_px) * normal_v
-                   - offset_px) <= band_px:
-                k = v * size_px + u
-                weight = (grad_u[k] * normal_u + grad_v[k] * normal_v) ** 2
-                du, dv = u - mean_u, v - mean_v
-                s_uu += weight * du * du
-                s_uv += weight * du * dv
-                s_vv += weight * dv * dv
+    s_uu, s_uv, s_vv = sum_uu - sum_u * mean_u, sum_uv - sum_u * mean_v, sum_vv - sum_v * mean_v
     return True, mean_u, mean_v, 0.5 * math.atan2(2.0 * s_uv, s_uu - s_vv)
 
 
