@@ -186,12 +186,12 @@ class Layout:
         (4 sides each, in the order of :meth:`cars_on_belt`) at belt position ``p_b_m``.
 
         The cars' sides are :meth:`car_corners_w` of every car, in one batch of numpy calls
-        (see :meth:`_car_corners_all_w`)."""
-        corners = self._car_corners_all_w(self.cars_on_belt(p_b_m), p_b_m)
+        (see :meth:`cars_corners_w`)."""
+        corners = self.cars_corners_w(self.cars_on_belt(p_b_m), p_b_m)
         car_sides = np.stack([corners, corners[:, _NEXT_CORNER]], axis=2)
         return np.concatenate([self._static_segments_w, car_sides.reshape(-1, 2, 2)])
 
-    def _car_corners_all_w(self, indices: tuple[int, ...], p_b_m: float) -> FloatArray:
+    def cars_corners_w(self, indices: Sequence[int], p_b_m: float) -> FloatArray:
         """:meth:`car_corners_w` of the cars ``indices``, shape (N, 4, 2).
 
         Car i's pose is ``frame_w.compose(Pose2D(x_b_i, y_c, psi_c))`` (Eq. 2): its position
@@ -305,16 +305,19 @@ class Layout:
 # --------------------------------------------------------------------------- geometry tests
 
 
-def _convex_overlap(a: FloatArray, b: FloatArray) -> bool:
-    """Do two convex polygons (N, 2) overlap by more than the tolerance (separating axes)?"""
+def _convex_overlap(a: ArrayLike, b: ArrayLike) -> bool:
+    """Do two convex polygons (N, 2) overlap by more than the tolerance (separating axes)?
+    Plain floats: the footprint check runs it at 20 Hz on quadrilaterals."""
+    a, b = np.asarray(a, float).tolist(), np.asarray(b, float).tolist()
     for poly in (a, b):
-        edges = np.roll(poly, -1, axis=0) - poly
-        for nx, ny in np.stack([-edges[:, 1], edges[:, 0]], axis=1):
+        for (x0, y0), (x1, y1) in zip(poly, poly[1:] + poly[:1], strict=True):
+            nx, ny = y0 - y1, x1 - x0                   # the edge's normal
             norm = math.hypot(nx, ny)
             if norm < 1e-15:
                 continue
-            pa, pb = a @ (nx, ny) / norm, b @ (nx, ny) / norm
-            if pa.max() <= pb.min() + _EPS or pb.max() <= pa.min() + _EPS:
+            pa = [(x * nx + y * ny) / norm for x, y in a]
+            pb = [(x * nx + y * ny) / norm for x, y in b]
+            if max(pa) <= min(pb) + _EPS or max(pb) <= min(pa) + _EPS:
                 return False
     return True
 

@@ -82,6 +82,11 @@ class Pose2D:
         rotated += (self.x, self.y)
         return rotated
 
+    def transform_xy(self, points_local: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        """:meth:`transform` of a few (x, y) points in plain floats (a footprint's corners)."""
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        return [(self.x + c * x - s * y, self.y + s * x + c * y) for x, y in points_local]
+
     def inverse_transform(self, points_parent: ArrayLike) -> FloatArray:
         """Map points (..., 2) from the parent frame into this frame."""
         return rotate(np.asarray(points_parent, dtype=float) - (self.x, self.y), -self.theta)
@@ -157,9 +162,10 @@ def point_polygon_distance_m(polygon: ArrayLike, point: ArrayLike) -> float:
     The point is inside if it lies left of every edge a -> b; else the distance is the
     smallest over the edges of ``|a + t (b - a) - p|``, t the projection of p on the edge
     clipped to [0, 1] (0 for an edge of zero length). Plain floats over the edges: a footprint
-    has four. NaN anywhere gives NaN.
+    has four (a list of (x, y) pairs is taken as it is). NaN anywhere gives NaN.
     """
-    vertices = np.asarray(polygon, float).reshape(-1, 2).tolist()
+    vertices = polygon if isinstance(polygon, list) else \
+        np.asarray(polygon, float).reshape(-1, 2).tolist()
     if not vertices:
         raise ValueError("point_polygon_distance_m: expected a polygon with vertices")
     px, py = np.asarray(point, float).tolist()

@@ -35,7 +35,7 @@ from hrc.experiments.localizer import EkfLocalizer
 from hrc.experiments.sensing import line_updates_per_transition
 from hrc.experiments.statistics import mean_sd
 from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz, fingerprint
-from hrc.layout import Layout, default_layout_path, load_layout, rectangle_corners
+from hrc.layout import Layout, default_layout_path, load_layout
 from hrc.world.worker import ScriptedWorker, WorkerConfig
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
@@ -47,7 +47,6 @@ from navstack.planning.navigator import Navigator, NavigatorConfig, Obstacles
 from navstack.surface import SpeedChange, SpeedSchedule
 
 RESTART_GAP_S = 4.0    # s, a stop's ramps (0.5 s down, 3 s up) and a margin
-OUTLINE_SLACK_M = 1e-6  # m, margin of the plain-float car prune, far above its round-off
 PAPER = {"task_time_s": (54.88, 3.34), "navigation_time_s": (19.83, 2.87)}
 
 
@@ -212,6 +211,7 @@ class FactoryRun:
         self.ekf_localizer: EkfLocalizer = self.loop.localizer
         geometry = self.loop.config.geometry
         self._footprint_r = geometry.footprint_r     # the robot's corners in R, built once
+        self._footprint_xy_r = [tuple(corner) for corner in self._footprint_r.tolist()]
         self.navigator = Navigator(static_costmap(self.layout, factory), geometry.footprint_r,
                                    factory.navigator, self.layout.start_w.theta)
         self.executive = Executive(self.layout.cars, self.layout.start_w, self.layout.goal_a_i,
@@ -235,7 +235,7 @@ class FactoryRun:
         world = self.loop.world
         true_p_b = self.layout.belt.speed.distance_at(t_s)
         pose = world.pose_w                 # the world does not move within the cycle
-        footprint = pose.transform(self._footprint_r)       # world.footprint_w()
+        footprint = pose.transform_xy(self._footprint_xy_r)         # world.footprint_w()
         if self.worker is not None:
             floor = self.loop.surface.velocities_at([self.worker.position_w.tolist()], t_s)[0]
             self.worker.step(t_s - self._last_t_s, true_p_b, footprint, floor)
@@ -251,7 +251,7 @@ class FactoryRun:
         ekf = self.ekf_localizer.ekf
         surface = self.loop.controller.surface
         speed, _ = self.loop.floor.belt_speed(t_s)
-        footprint = estimate.transform(self._footprint_r).tolist()
+        footprint = estimate.transform_xy(self._footprint_xy_r)
         points = self.ekf_localizer.take_scan_points_w()
         obstacles = None if points is None else Obstacles(self._car_outlines(ekf.p_b_m),
                                                           points)
@@ -268,23 +268,16 @@ class FactoryRun:
 
     def _car_outlines(self, p_b_m: float) -> np.ndarray:
         """Corners (M, 4, 2) of the cars on the belt whose centre is within ``map_margin_m``
-        + 3 m of x_W = 0. A car whose centre x_W, in plain floats (Eq. 2), is beyond that by
-        more than ``OUTLINE_SLACK_M`` is left out before its pose is computed; the others'
-        poses are computed once, for the test and for their corners."""
+        + 3 m of x_W = 0; a centre's x_W is Eq. 2 in plain floats, as ``car_pose_w`` has it."""
         cars, frame = self.layout.cars, self.layout.belt.frame_w
         reach_m = self.factory.map_margin_m + 3
         c, s = math.cos(frame.theta), math.sin(frame.theta)
-        corners = []
-        for i in self.layout.cars_on_belt(p_b_m):
-            x_b = p_b_m + cars.first_car_x_b_m - i * cars.spacing_m
-            if abs(frame.x + c * x_b - s * cars.lateral_y_b_m) > reach_m + OUTLINE_SLACK_M:
-                continue            # plainly too far along the line
-            pose = cars.car_pose_w(i, p_b_m)
-            if abs(pose.x) <= reach_m:
-                corners.append(rectangle_corners(pose, cars.car_length_m, cars.car_width_m))
-        return np.array(corners).reshape(-1, 4, 2)
+        near = [i for i in self.layout.cars_on_belt(p_b_m)
+                if abs((c * (p_b_m + cars.first_car_x_b_m - i * cars.spacing_m)
+                        - s * cars.lateral_y_b_m) + frame.x) <= reach_m]
+        return self.layout.cars_corners_w(near, p_b_m)
 
-    def _check_safety(self, t_s: float, pose_w: Pose2D, footprint_w: np.ndarray,
+    def _check_safety(self, t_s: float, pose_w: Pose2D, footprint_w: list[tuple[float, float]],
                       true_p_b_m: float) -> None:
         hit = self.layout.footprint_conflict(pose_w, self._footprint_r, true_p_b_m) or ""
         gap = math.inf

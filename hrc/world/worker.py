@@ -75,7 +75,7 @@ class ScriptedWorker:
         car: Pose2D = self.car_pose_w(p_b_m)
         return car.transform([x, y])
 
-    def step(self, dt_s: float, p_b_m: float, robot_footprint_w: FloatArray,
+    def step(self, dt_s: float, p_b_m: float, robot_footprint_w: ArrayLike,
              floor_velocity_w: ArrayLike = (0.0, 0.0)) -> None:
         """Advance by ``dt_s``. Walking is relative to the floor: on the belt the worker is
         carried along with it, walking or standing."""
@@ -99,12 +99,12 @@ class ScriptedWorker:
         self.waited_s = 0.0
         self.position_w = self.position_w + move
 
-    def gap_m(self, footprint_w: FloatArray, position_w: FloatArray | None = None) -> float:
+    def gap_m(self, footprint_w: ArrayLike, position_w: FloatArray | None = None) -> float:
         """Gap (m) between a footprint and the worker's disc (< 0: they overlap)."""
         centre = self.position_w if position_w is None else position_w
         return point_polygon_distance_m(footprint_w, centre) - self.config.radius_m
 
-    def _closes_in_on_robot(self, move_w: FloatArray, footprint_w: FloatArray) -> bool:
+    def _closes_in_on_robot(self, move_w: FloatArray, footprint_w: ArrayLike) -> bool:
         """Whether this step would bring the worker nearer the robot, and within
         ``yield_distance_m`` of it."""
         after = self.gap_m(footprint_w, self.position_w + move_w)

@@ -1,5 +1,5 @@
-"""The factory commander's plain-float and once-computed shortcuts give the same numbers as
-the array versions they replace (kept here as references)."""
+"""The factory commander's plain-float, batched and once-computed shortcuts give the numbers of
+the array versions they replace (kept here as references), up to round-off."""
 
 from __future__ import annotations
 
@@ -28,7 +28,9 @@ def test_car_outlines_are_the_corners_of_the_near_cars(run):
         near = [i for i in layout.cars_on_belt(p_b)
                 if abs(layout.cars.car_pose_w(i, p_b).x) <= margin + 3]
         expected = np.array([layout.car_corners_w(i, p_b) for i in near]).reshape(-1, 4, 2)
-        np.testing.assert_array_equal(run._car_outlines(p_b), expected)
+        got = run._car_outlines(p_b)
+        assert got.shape == expected.shape      # the same cars, to the last bit of x_W
+        np.testing.assert_allclose(got, expected, rtol=0.0, atol=1e-12)
 
 
 def test_the_observations_floor_velocity_and_belt_contact_are_the_array_versions(run):
