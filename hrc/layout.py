@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, from_table, param, read_toml
 from navstack.errors import ConfigError
-from navstack.geometry import FloatArray, Pose2D, rotate, rotation, wrap_angle
+from navstack.geometry import FloatArray, Pose2D, wrap_angle, wrap_scalar
 from navstack.map import CarLine, FeatureSet, Segment, StaticMap
 from navstack.robot import ROB_AT_WORK_3, SwerveGeometry
 from navstack.surface import Belt, SpeedChange, SpeedSchedule, Surface
@@ -51,7 +51,6 @@ C = TypeVar("C", bound=StrictConfig)
 _COORD = 1000.0        # m, bound on any coordinate in a layout
 _EPS = 1e-9            # m, geometric tolerance: touching is not intersecting
 _PRUNE_M = 1e-6        # m, slack of the reach tests, far above their round-off
-_NEXT_CORNER = [1, 2, 3, 0]    # a rectangle's sides run from each corner to the next
 
 
 def default_layout_path() -> Path:
@@ -183,28 +182,32 @@ class Layout:
 
     def obstacle_segments_w(self, p_b_m: float) -> FloatArray:
         """Segments (N, 2, 2) in W for ray casting: walls, columns, fixtures, then the cars
-        (4 sides each, in the order of :meth:`cars_on_belt`) at belt position ``p_b_m``.
-
-        The cars' sides are :meth:`car_corners_w` of every car, in one batch of numpy calls
-        (see :meth:`cars_corners_w`)."""
+        (4 sides each, in the order of :meth:`cars_on_belt`) at belt position ``p_b_m``."""
         corners = self.cars_corners_w(self.cars_on_belt(p_b_m), p_b_m)
-        car_sides = np.stack([corners, corners[:, _NEXT_CORNER]], axis=2)
-        return np.concatenate([self._static_segments_w, car_sides.reshape(-1, 2, 2)])
+        sides = np.empty((len(corners), 4, 2, 2))
+        sides[:, :, 0] = corners
+        sides[:, :3, 1] = corners[:, 1:]
+        sides[:, 3, 1] = corners[:, 0]
+        return np.concatenate([self._static_segments_w, sides.reshape(-1, 2, 2)])
 
     def cars_corners_w(self, indices: Sequence[int], p_b_m: float) -> FloatArray:
-        """:meth:`car_corners_w` of the cars ``indices``, shape (N, 4, 2).
+        """:meth:`car_corners_w` of the cars ``indices``, shape (N, 4, 2), in one batch.
 
-        Car i's pose is ``frame_w.compose(Pose2D(x_b_i, y_c, psi_c))`` (Eq. 2): its position
-        is ``[x_b_i, y_c] @ rotation(frame).T + frame.position``, here one matmul over all
-        cars; they share the heading, so the corners about their centre are computed once."""
+        Car i's pose is ``frame_w.compose(Pose2D(x_b_i, y_c, psi_c))`` (Eq. 2), its centre
+        ``R(frame) (x_b_i, y_c) + frame.position``; the cars share the heading, so the corners
+        about their centre are computed once."""
         cars, frame = self.cars, self.belt.frame_w
-        along_b = [p_b_m + cars.first_car_x_b_m - i * cars.spacing_m for i in indices]
-        centres_b = np.array([[[x_b, cars.lateral_y_b_m]] for x_b in along_b]).reshape(-1, 1, 2)
-        centres_w = centres_b @ rotation(frame.theta).T + frame.position
-        heading = wrap_angle(frame.theta + cars.yaw_on_belt_rad)
+        along_b = p_b_m + cars.first_car_x_b_m - cars.spacing_m * np.asarray(indices, float)
+        c, s = math.cos(frame.theta), math.sin(frame.theta)
+        heading = Pose2D(0.0, 0.0, wrap_scalar(frame.theta + cars.yaw_on_belt_rad))
         hl, hw = 0.5 * cars.car_length_m, 0.5 * cars.car_width_m
-        local = rotate([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]], heading)
-        return local + centres_w
+        local = np.array(heading.transform_xy([(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)]))
+        corners = np.empty((len(along_b), 4, 2))
+        corners[:, :, 0] = ((c * along_b - s * cars.lateral_y_b_m) + frame.x)[:, None] \
+            + local[:, 0]
+        corners[:, :, 1] = ((s * along_b + c * cars.lateral_y_b_m) + frame.y)[:, None] \
+            + local[:, 1]
+        return corners
 
     def obstacle_circles_w(self) -> FloatArray:
         """No people in a bare layout (see :mod:`hrc.experiments.factory` for a worker)."""
