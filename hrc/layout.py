@@ -190,24 +190,25 @@ class Layout:
         sides[:, 3, 1] = corners[:, 0]
         return np.concatenate([self._static_segments_w, sides.reshape(-1, 2, 2)])
 
-    def cars_corners_w(self, indices: Sequence[int], p_b_m: float) -> FloatArray:
-        """:meth:`car_corners_w` of the cars ``indices``, shape (N, 4, 2), in one batch.
-
-        Car i's pose is ``frame_w.compose(Pose2D(x_b_i, y_c, psi_c))`` (Eq. 2), its centre
-        ``R(frame) (x_b_i, y_c) + frame.position``; the cars share the heading, so the corners
-        about their centre are computed once."""
+    def car_centres_w(self, indices: Sequence[int], p_b_m: float) -> FloatArray:
+        """Centres (N, 2) in W of the cars ``indices``: Eq. 2, ``R(frame) (x_b_i, y_c) +
+        frame.position`` with x_b_i = p_b + s_0 - i d, in the order ``car_pose_w`` has it."""
         cars, frame = self.cars, self.belt.frame_w
         along_b = p_b_m + cars.first_car_x_b_m - cars.spacing_m * np.asarray(indices, float)
         c, s = math.cos(frame.theta), math.sin(frame.theta)
-        heading = Pose2D(0.0, 0.0, wrap_scalar(frame.theta + cars.yaw_on_belt_rad))
+        centres = np.empty((len(along_b), 2))
+        centres[:, 0] = (c * along_b - s * cars.lateral_y_b_m) + frame.x
+        centres[:, 1] = (s * along_b + c * cars.lateral_y_b_m) + frame.y
+        return centres
+
+    def cars_corners_w(self, indices: Sequence[int], p_b_m: float) -> FloatArray:
+        """:meth:`car_corners_w` of the cars ``indices``, shape (N, 4, 2), in one batch: the
+        cars share the heading, so the corners about their centre are computed once."""
+        cars = self.cars
+        heading = Pose2D(0.0, 0.0, wrap_scalar(self.belt.frame_w.theta + cars.yaw_on_belt_rad))
         hl, hw = 0.5 * cars.car_length_m, 0.5 * cars.car_width_m
         local = np.array(heading.transform_xy([(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)]))
-        corners = np.empty((len(along_b), 4, 2))
-        corners[:, :, 0] = ((c * along_b - s * cars.lateral_y_b_m) + frame.x)[:, None] \
-            + local[:, 0]
-        corners[:, :, 1] = ((s * along_b + c * cars.lateral_y_b_m) + frame.y)[:, None] \
-            + local[:, 1]
-        return corners
+        return self.car_centres_w(indices, p_b_m)[:, None, :] + local
 
     def obstacle_circles_w(self) -> FloatArray:
         """No people in a bare layout (see :mod:`hrc.experiments.factory` for a worker)."""

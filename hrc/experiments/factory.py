@@ -268,14 +268,12 @@ class FactoryRun:
 
     def _car_outlines(self, p_b_m: float) -> np.ndarray:
         """Corners (M, 4, 2) of the cars on the belt whose centre is within ``map_margin_m``
-        + 3 m of x_W = 0; a centre's x_W is Eq. 2 in plain floats, as ``car_pose_w`` has it."""
-        cars, frame = self.layout.cars, self.layout.belt.frame_w
-        reach_m = self.factory.map_margin_m + 3
-        c, s = math.cos(frame.theta), math.sin(frame.theta)
-        near = [i for i in self.layout.cars_on_belt(p_b_m)
-                if abs((c * (p_b_m + cars.first_car_x_b_m - i * cars.spacing_m)
-                        - s * cars.lateral_y_b_m) + frame.x) <= reach_m]
-        return self.layout.cars_corners_w(near, p_b_m)
+        + 3 m of x_W = 0."""
+        layout, reach_m = self.layout, self.factory.map_margin_m + 3
+        indices = layout.cars_on_belt(p_b_m)
+        near = np.abs(layout.car_centres_w(indices, p_b_m)[:, 0]) <= reach_m
+        return layout.cars_corners_w([i for i, keep in zip(indices, near, strict=True) if keep],
+                                     p_b_m)
 
     def _check_safety(self, t_s: float, pose_w: Pose2D, footprint_w: list[tuple[float, float]],
                       true_p_b_m: float) -> None:
