@@ -162,11 +162,18 @@ def _hph(H: FloatArray, P: FloatArray, i: int, j: int) -> float:
 
 
 @njit(cache=True)
+def _innovation_covariance(H: FloatArray, P: FloatArray, R: FloatArray
+                           ) -> tuple[float, float, float, float]:
+    """S = H P H^T + R of a 2-row H, as (S_00, S_01, S_10, S_11)."""
+    return (_hph(H, P, 0, 0) + R[0, 0], _hph(H, P, 0, 1) + R[0, 1],
+            _hph(H, P, 1, 0) + R[1, 0], _hph(H, P, 1, 1) + R[1, 1])
+
+
+@njit(cache=True)
 def _d2(nu: FloatArray, H: FloatArray, P: FloatArray, R: FloatArray) -> float:
     """The Mahalanobis distance d^2 = nu^T S^-1 nu, S = H P H^T + R, with S^-1 the 2x2
     inverse written out."""
-    s00, s01 = _hph(H, P, 0, 0) + R[0, 0], _hph(H, P, 0, 1) + R[0, 1]
-    s10, s11 = _hph(H, P, 1, 0) + R[1, 0], _hph(H, P, 1, 1) + R[1, 1]
+    s00, s01, s10, s11 = _innovation_covariance(H, P, R)
     return ((s11 * nu[0] * nu[0] - (s01 + s10) * nu[0] * nu[1] + s00 * nu[1] * nu[1])
             / (s00 * s11 - s01 * s10))
 
@@ -175,8 +182,7 @@ def _d2(nu: FloatArray, H: FloatArray, P: FloatArray, R: FloatArray) -> float:
 def _update(x: FloatArray, P: FloatArray, nu: FloatArray, H: FloatArray, R: FloatArray) -> None:
     """Update x and P in place: S = H P H^T + R, K = P H^T S^-1, x += K nu (theta wrapped)
     and the Joseph form P = (I - K H) P (I - K H)^T + K R K^T."""
-    s00, s01 = _hph(H, P, 0, 0) + R[0, 0], _hph(H, P, 0, 1) + R[0, 1]
-    s10, s11 = _hph(H, P, 1, 0) + R[1, 0], _hph(H, P, 1, 1) + R[1, 1]
+    s00, s01, s10, s11 = _innovation_covariance(H, P, R)
     det = s00 * s11 - s01 * s10
     PHt = _mul(P, H.T)
     K = np.empty((DOF, 2))
@@ -256,11 +262,11 @@ def _line_update(x: FloatArray, P: FloatArray, lines: FloatArray, alpha_rad: flo
 
 
 @njit(cache=True)
-def _corner_model(corners: FloatArray, k: int, z: FloatArray, x: FloatArray, ux: float,
-                  uy: float, nu: FloatArray, H: FloatArray) -> None:
+def _corner_model(corners: FloatArray, k: int, z: FloatArray, x: FloatArray, c: float,
+                  s: float, ux: float, uy: float, nu: FloatArray, H: FloatArray) -> None:
     """Fill in the innovation nu = z - R(theta)^T (c_W - p_r) of a measured corner against
-    mapped corner k, and H = [-R^T, dR^T/dtheta (c_W - p_r), R^T dc_W/dp_b]."""
-    c, s = math.cos(x[2]), math.sin(x[2])
+    mapped corner k, and H = [-R^T, dR^T/dtheta (c_W - p_r), R^T dc_W/dp_b]; (c, s) is
+    (cos theta, sin theta)."""
     moving = corners[k, _CORNER_MOVING] != 0.0
     corner_x, corner_y = corners[k, _CORNER_X], corners[k, _CORNER_Y]
     if moving:
@@ -281,15 +287,16 @@ def _corner_update(x: FloatArray, P: FloatArray, corners: FloatArray, z: FloatAr
     """(row, d^2) of the mapped corner with the smallest d^2 to a corner measured in R, if
     inside the gate, and x, P updated with it in place; row -1 (x, P unchanged) if none."""
     nu, H = np.empty(2), np.empty((2, DOF))
+    c, s = math.cos(x[2]), math.sin(x[2])
     best, best_d2 = -1, np.inf
     for k in range(len(corners)):
-        _corner_model(corners, k, z, x, ux, uy, nu, H)
+        _corner_model(corners, k, z, x, c, s, ux, uy, nu, H)
         d2 = _d2(nu, H, P, R)
         if d2 < best_d2:
             best, best_d2 = k, d2
     if best < 0 or not best_d2 < gate_chi2:
         return -1, best_d2
-    _corner_model(corners, best, z, x, ux, uy, nu, H)
+    _corner_model(corners, best, z, x, c, s, ux, uy, nu, H)
     _update(x, P, nu, H, R)
     return best, best_d2
 
@@ -323,36 +330,11 @@ def _predict(x: FloatArray, P: FloatArray, dt: float, previous: tuple[float, flo
 
 
 @njit(cache=True)
-def _solve(A: FloatArray, b: FloatArray) -> FloatArray:
-    """A^-1 b by Gaussian elimination with partial pivoting (as np.linalg.solve)."""
-    n = len(b)
-    M, v = A.copy(), b.copy()
-    for col in range(n):
-        pivot = col
-        for r in range(col + 1, n):
-            if abs(M[r, col]) > abs(M[pivot, col]):
-                pivot = r
-        for j in range(n):
-            M[col, j], M[pivot, j] = M[pivot, j], M[col, j]
-        v[col], v[pivot] = v[pivot], v[col]
-        for r in range(col + 1, n):
-            f = M[r, col] / M[col, col]
-            for j in range(col, n):
-                M[r, j] -= f * M[col, j]
-            v[r] -= f * v[col]
-    for r in range(n - 1, -1, -1):
-        for j in range(r + 1, n):
-            v[r] -= M[r, j] * v[j]
-        v[r] /= M[r, r]
-    return v
-
-
-@njit(cache=True)
 def _nees(x: FloatArray, P: FloatArray, truth: tuple[float, float, float, float]) -> float:
     """e^T P^-1 e of the error e = x - truth (its theta wrapped)."""
     error = np.array([x[0] - truth[0], x[1] - truth[1], wrap_scalar_compiled(x[2] - truth[2]),
                       x[3] - truth[3]])
-    solved = _solve(P, error)
+    solved = np.linalg.solve(P, error)
     return (error[0] * solved[0] + error[1] * solved[1]) + (error[2] * solved[2]
                                                             + error[3] * solved[3])
 
