@@ -22,8 +22,8 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray
-from navstack.kinematics import WheelStates
+from navstack.geometry import FloatArray, wrap_scalar_compiled
+from navstack.kinematics import WheelStates, per_wheel
 
 
 @dataclass(frozen=True)
@@ -49,12 +49,6 @@ def _clip(value: float, limit: float) -> float:
 
 
 @njit(cache=True)
-def _wrap(angle: float) -> float:
-    """``navstack.geometry.wrap_scalar``: to (-pi, pi]."""
-    return math.pi - (math.pi - angle) % (2.0 * math.pi)
-
-
-@njit(cache=True)
 def _advance(state: FloatArray, steer_rate_cmd: FloatArray, drive_rate_cmd: FloatArray,
              max_steer_rate: float, steer_gain: float, drive_gain: float, max_change: float,
              dt_s: float, states: FloatArray) -> None:
@@ -66,7 +60,7 @@ def _advance(state: FloatArray, steer_rate_cmd: FloatArray, drive_rate_cmd: Floa
         rate_cmd, drive_cmd = _clip(steer_rate_cmd[w], max_steer_rate), drive_rate_cmd[w]
         for k in range(states.shape[0]):
             psi_dot += (rate_cmd - psi_dot) * steer_gain
-            psi = _wrap(psi + psi_dot * dt_s)
+            psi = wrap_scalar_compiled(psi + psi_dot * dt_s)
             theta_dot += _clip((drive_cmd - theta_dot) * drive_gain, max_change)
             states[k, 0, w], states[k, 1, w] = psi, theta_dot
         state[0, w], state[1, w], state[2, w] = psi, psi_dot, theta_dot
@@ -83,15 +77,9 @@ def _encoder_readings(state: FloatArray, noise: FloatArray, steer_noise_rad: flo
     steer, rate = np.empty(wheels), np.empty(wheels)
     for w in range(wheels):
         noisy = state[0, w] + steer_noise_rad * noise[w]
-        steer[w] = _wrap(np.rint(noisy / quantum_rad) * quantum_rad)
+        steer[w] = wrap_scalar_compiled(np.rint(noisy / quantum_rad) * quantum_rad)
         rate[w] = state[2, w] + drive_noise_rad_s * noise[wheels + w]
     return steer, rate
-
-
-def _per_wheel(values: ArrayLike, wheels: int) -> FloatArray:
-    """Values given per wheel (or one for all) as a float array, one per wheel."""
-    array = np.asarray(values, dtype=float)
-    return array if array.shape == (wheels,) else np.array(np.broadcast_to(array, (wheels,)))
 
 
 class WheelActuators:
@@ -100,7 +88,6 @@ class WheelActuators:
     def __init__(self, config: ActuatorConfig, max_steer_rate_rad_s: float,
                  initial_steer_rad: FloatArray, initial_drive_rate_rad_s: FloatArray) -> None:
         self.config = config
-        self.max_steer_rate_rad_s = max_steer_rate_rad_s
         self._max_steer_rate = float(max_steer_rate_rad_s)
         steer = np.array(initial_steer_rad, dtype=float)
         # rows: steering angles, steering rates, drive rates
@@ -133,7 +120,7 @@ class WheelActuators:
         state = self._state
         wheels = state.shape[1]
         steer_gain, drive_gain, max_change = self._gains(dt_s)
-        _advance(state, _per_wheel(steer_rate_cmd, wheels), _per_wheel(drive_rate_cmd, wheels),
+        _advance(state, per_wheel(steer_rate_cmd, wheels), per_wheel(drive_rate_cmd, wheels),
                  self._max_steer_rate, steer_gain, drive_gain, max_change, dt_s, states)
 
     def step(self, steer_rate_cmd: ArrayLike, drive_rate_cmd: ArrayLike, dt_s: float,
