@@ -565,27 +565,15 @@ def find_corners(lines: tuple[LineFeature, ...] | list[LineFeature],
     return _corner_features(*arrays, config)
 
 
-def _scan_line_arrays(scan: LaserScan, mount: LaserMount, config: FeatureConfig,
-                      points_r: FloatArray | None) -> tuple[FloatArray, ...]:
-    """The arrays of :func:`_scan_lines` for one scan."""
-    points = _xy(scan.points_r(mount) if points_r is None else points_r)
-    return _scan_lines(scan.ranges_m, points, mount.x_m, mount.y_m, scan.angle_increment_rad,
-                       *_breakpoint_parameters(config), config.split_distance_m,
-                       config.min_points, config.range_noise_m, config.min_length_m)
-
-
-def extract_lines(scan: LaserScan, mount: LaserMount, config: FeatureConfig,
-                  points_r: FloatArray | None = None) -> tuple[LineFeature, ...]:
-    """The line features (steps 1-4) of one scan, in R, in scan order; points_r is
-    ``scan.points_r(mount)`` if the caller has it already."""
-    return _line_features(*_scan_line_arrays(scan, mount, config, points_r))
-
-
 def extract_features(scan: LaserScan, mount: LaserMount, config: FeatureConfig = FeatureConfig(),
                      points_r: FloatArray | None = None) -> ScanFeatures:
     """Lines and corners of one scan, in R; points_r is ``scan.points_r(mount)`` if the caller
     has it already."""
-    lines, covs, segments, spacing, n_points = _scan_line_arrays(scan, mount, config, points_r)
+    points = _xy(scan.points_r(mount) if points_r is None else points_r)
+    lines, covs, segments, spacing, n_points = _scan_lines(
+        scan.ranges_m, points, mount.x_m, mount.y_m, scan.angle_increment_rad,
+        *_breakpoint_parameters(config), config.split_distance_m, config.min_points,
+        config.range_noise_m, config.min_length_m)
     # the corners first: _line_features makes the arrays read-only (a type of their own to numba)
     corners = _corner_features(lines, covs, segments, spacing, config)
     return ScanFeatures(scan.stamp_s, scan.scanner,
