@@ -87,6 +87,7 @@ def wheel_surface_velocities_r(x_w: float, y_w: float, theta: float, wheel_xy_m:
     return v_surf_r
 
 
+@njit(cache=True)
 def compensate(wheel_velocities_r: FloatArray, v_surf_r: FloatArray) -> FloatArray:
     """Algorithm 1, per wheel: the velocity to roll at relative to the floor under it."""
-    return np.asarray(wheel_velocities_r) - np.asarray(v_surf_r)
+    return wheel_velocities_r - v_surf_r

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from navstack.compensation import CompensationConfig, wheel_surface_velocities_r
+from navstack.compensation import CompensationConfig, compensate, wheel_surface_velocities_r
 from navstack.config import StrictConfig, param
 from navstack.geometry import FloatArray, Pose2D, Twist2D
 from navstack.kinematics import (
@@ -72,12 +72,6 @@ class SwerveController:
         self._steering.reset(wheels.steer_rad)
         self._last_target = per_wheel(wheels.steer_rad, len(self._wheel_xy_m)).copy()
 
-    def wheel_velocity_targets(self, t_s: float, pose_w: Pose2D, twist_r: Twist2D,
-                               steer_rad: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """(wheel velocities to roll at, surface velocity under the wheels), both in R."""
-        return wheel_targets(*self._cycle_inputs(t_s, pose_w, twist_r,
-                                                 per_wheel(steer_rad, len(self._wheel_xy_m))))
-
     def _cycle_inputs(self, t_s: float, pose_w: Pose2D, twist_r: Twist2D,
                       steer: FloatArray) -> tuple:
         """The arguments of :func:`wheel_targets` for this cycle."""
@@ -113,7 +107,7 @@ def wheel_targets(x_w: float, y_w: float, theta: float, vx: float, vy: float, om
     nominal = eq1_wheel_velocities(vx, vy, omega, wheel_xy_m)
     v_surf = wheel_surface_velocities_r(x_w, y_w, theta, wheel_xy_m, nominal, steer_rad, t_s,
                                         lookahead_s, patch_length_m, strips, knots)
-    return limited_wheel_speeds(nominal - v_surf, max_wheel_speed_m_s), v_surf
+    return limited_wheel_speeds(compensate(nominal, v_surf), max_wheel_speed_m_s), v_surf
 
 
 @njit(cache=True)
