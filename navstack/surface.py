@@ -98,11 +98,6 @@ class SpeedSchedule:
             speed = change.speed_m_s
         return tuple(knots)
 
-    @cached_property
-    def _knot_array(self) -> FloatArray:
-        """:attr:`_knots` as a float array (K, 2): time (non-decreasing), speed."""
-        return np.array(self._knots, dtype=float).reshape(-1, 2)
-
     def speed_at(self, t_s: float) -> float:
         """Signed belt speed in m/s along the direction of travel at time t_s
         (:func:`speed_on_profile` of the knots)."""
@@ -287,7 +282,7 @@ class BeltArrays(NamedTuple):
 
     ``strips`` (n, 10): ``Belt._strip_floats``, then the direction of travel (cos, sin) of
     theta in W and the schedule's initial speed. ``knots`` (n, K, 2): the schedule's knots
-    (``SpeedSchedule._knot_array``), each row padded to K with knots (inf, final speed v_f),
+    (``SpeedSchedule._knots``), each row padded to K with knots (inf, final speed v_f),
     which change nothing in :func:`speed_on_profile` at finite t: after the last knot the
     piece to a padding knot gives ``v_f + (v_f - v_f)(t - t_last) / inf = v_f``.
     """
@@ -429,7 +424,7 @@ class Surface:
             theta, schedule = belt.frame_w.theta, belt.speed
             rows.append((*_strip_of(belt), math.cos(theta), math.sin(theta),
                          schedule.initial_speed_m_s))
-            knot_rows.append(schedule._knots if schedule.changes else ())
+            knot_rows.append(schedule._knots)
         count = max(map(len, knot_rows), default=0)
         strips = np.array(rows, dtype=float).reshape(-1, 10)
         if count == 0:
