@@ -46,7 +46,7 @@ from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
-from navstack.geometry import FloatArray, Pose2D, rotate
+from navstack.geometry import FloatArray, Pose2D, rotate, rotate_xy
 from navstack.sensing.camera import CameraModel
 from navstack.surface import Belt
 
@@ -93,8 +93,7 @@ def expected_image_angle(direction_w: ArrayLike, camera_pose_w: Pose2D,
     """Angle in the image of a line with direction ``direction_w`` (e.g. a belt's travel):
     the direction rotated into C, then (du, dv) = (-y_C, -x_C) / s (plain floats)."""
     dx_w, dy_w = np.asarray(direction_w, dtype=float).tolist()
-    c, s = math.cos(-camera_pose_w.theta), math.sin(-camera_pose_w.theta)
-    x_c, y_c = c * dx_w - s * dy_w, s * dx_w + c * dy_w
+    x_c, y_c = rotate_xy(dx_w, dy_w, -camera_pose_w.theta)
     m_per_px = camera.m_per_px
     return canonical_line(math.atan2(-x_c / m_per_px, -y_c / m_per_px), 0.0, 0).angle_rad
 
@@ -384,7 +383,7 @@ class BeltEdgeEstimator:
         self._normal_xy: tuple[float, float] = tuple(self._normal_w.tolist())
         self._direction_w = tuple(belt_map.direction_w.tolist())
         self.revision = 0           # accepted updates so far
-        self._estimated: tuple[list[float], Belt] | None = None   # (offsets, belt) last built
+        self._estimated: tuple[int, Belt] | None = None   # (revision, belt) last built
         self._reach_cache: tuple[tuple, tuple[tuple[float, float], ...]] | None = None
 
     @property
@@ -398,14 +397,14 @@ class BeltEdgeEstimator:
 
     def estimated_belt(self) -> Belt:
         """The belt as currently estimated: frame B on the estimated alpha, estimated width."""
-        offsets = self.offset_y_m.tolist()
-        if self._estimated is not None and self._estimated[0] == offsets:   # asked every cycle
+        if self._estimated is not None and self._estimated[0] == self.revision:   # every cycle
             return self._estimated[1]
+        offsets = self.offset_y_m.tolist()
         b = self.belt_map
         frame = b.frame_w.compose(Pose2D(0.0, offsets[0], 0.0))
         width = max(offsets[1] - offsets[0], 1e-6)
         belt = Belt(frame, width, b.speed, b.start_m, b.end_m, b.name)
-        self._estimated = (offsets, belt)
+        self._estimated = (self.revision, belt)
         return belt
 
     def expected_angle_img(self, camera: CameraModel, camera_pose_w: Pose2D) -> float:

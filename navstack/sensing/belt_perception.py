@@ -97,16 +97,14 @@ class BeltPerception:
         return robot_pose_w.x + (cos * x - sin * y), robot_pose_w.y + (sin * x + cos * y)
 
     def wants_frame(self, camera: int, robot_pose_w: Pose2D) -> bool:
-        """Whether a frame from ``camera`` at this pose is of any use: always while optic flow
-        is on; with it off, only if an edge could be seen within its gate (a batch-run saving
-        that leaves the estimate exactly as if every frame had been processed)."""
-        if self.config.optic_flow.enabled:
-            return True
-        pose = self.camera_pose_w(camera, robot_pose_w)
-        return self.edge_estimator.could_update(self.camera, pose, self._largest_pose_variance)
+        """Whether a frame from ``camera`` at this pose is of any use (see
+        :meth:`wanted_cameras`)."""
+        return camera in self.wanted_cameras(robot_pose_w)
 
     def wanted_cameras(self, robot_pose_w: Pose2D) -> list[int]:
-        """The cameras whose frames at this pose :meth:`wants_frame` would ask for."""
+        """The cameras whose frames at this pose are of any use: all while optic flow is on;
+        with it off, only those where an edge could be seen within its gate (a batch-run
+        saving that leaves the estimate exactly as if every frame had been processed)."""
         mounts = self.config.camera_mounts_r
         if self.config.optic_flow.enabled:
             return list(range(len(mounts)))
