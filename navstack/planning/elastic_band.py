@@ -263,6 +263,15 @@ def _probe_points(bubbles: FloatArray, h: float) -> FloatArray:
 
 
 @njit(cache=True)
+def _overlap_reach(bubbles: FloatArray, rho: FloatArray, a: int, b: int, o: float,
+                   r_max: float) -> tuple[float, float]:
+    """(|b_a - b_b|, o (r_a + r_b)) with each radius capped at r_max: they overlap when the
+    first is at most the second."""
+    gap = math.hypot(bubbles[b, 0] - bubbles[a, 0], bubbles[b, 1] - bubbles[a, 1])
+    return gap, o * (min(rho[a], r_max) + min(rho[b], r_max))
+
+
+@njit(cache=True)
 def _pairs(bubbles: FloatArray, rho: FloatArray, o: float,
            r_max: float) -> tuple[FloatArray, np.ndarray]:
     """The neighbours' gaps |b_i - b_{i+1}| (N - 1,) and whether they overlap,
@@ -270,8 +279,8 @@ def _pairs(bubbles: FloatArray, rho: FloatArray, o: float,
     gap = np.empty(len(bubbles) - 1)
     overlaps = np.empty(len(bubbles) - 1, dtype=np.bool_)
     for i in range(len(bubbles) - 1):
-        gap[i] = math.hypot(bubbles[i + 1, 0] - bubbles[i, 0], bubbles[i + 1, 1] - bubbles[i, 1])
-        overlaps[i] = gap[i] <= o * (min(rho[i], r_max) + min(rho[i + 1], r_max))
+        gap[i], reach = _overlap_reach(bubbles, rho, i, i + 1, o, r_max)
+        overlaps[i] = gap[i] <= reach
     return gap, overlaps
 
 
@@ -321,8 +330,8 @@ def _kept(bubbles: FloatArray, rho: FloatArray, o: float, r_max: float) -> np.nd
     kept = 1
     for i in range(1, len(bubbles) - 1):
         p, n = keep[kept - 1], i + 1
-        gap = math.hypot(bubbles[n, 0] - bubbles[p, 0], bubbles[n, 1] - bubbles[p, 1])
-        if gap > o * (min(rho[p], r_max) + min(rho[n], r_max)):
+        gap, reach = _overlap_reach(bubbles, rho, p, n, o, r_max)
+        if gap > reach:
             keep[kept] = i
             kept += 1
     keep[kept] = len(bubbles) - 1
