@@ -178,11 +178,23 @@ def _points(points_m: ArrayLike) -> FloatArray:
 # ---------------------------------------------------------------------- rasterising kernels
 
 @njit(cache=True)
+def cell_of(rows: int, cols: int, x: float, y: float, x0: float, y0: float,
+            s: float) -> tuple[int, int]:
+    """The cell (row, column) of a map (rows x cols, origin (x0, y0), cell size s) that holds
+    the point (x, y): (floor((y - y0) / s), floor((x - x0) / s)); (-1, -1) if it is off the
+    map (NaN is)."""
+    u, v = (y - y0) / s, (x - x0) / s
+    if 0.0 <= u < rows and 0.0 <= v < cols:
+        return int(u), int(v)
+    return -1, -1
+
+
+@njit(cache=True)
 def _mark(occupied: np.ndarray, x: float, y: float, x0: float, y0: float, s: float) -> None:
-    """Mark the cell holding the point (x, y), if it is on the map (NaN is not)."""
-    u, v = (y - y0) / s, (x - x0) / s                  # the cell is (floor u, floor v)
-    if 0.0 <= u < occupied.shape[0] and 0.0 <= v < occupied.shape[1]:
-        occupied[int(u), int(v)] = True
+    """Mark the cell holding the point (x, y), if it is on the map."""
+    i, j = cell_of(occupied.shape[0], occupied.shape[1], x, y, x0, y0, s)
+    if i >= 0:
+        occupied[i, j] = True
 
 
 @njit(cache=True)
@@ -198,10 +210,9 @@ def _mark_discs(occupied: np.ndarray, points: FloatArray, x0: float, y0: float, 
     """Every cell (i + di, j + dj), di^2 + dj^2 <= r^2, around the cell (i, j) of a point."""
     rows, cols = occupied.shape
     for k in range(len(points)):
-        u, v = (points[k, 1] - y0) / s, (points[k, 0] - x0) / s
-        if not (0.0 <= u < rows and 0.0 <= v < cols):
+        i, j = cell_of(rows, cols, points[k, 0], points[k, 1], x0, y0, s)
+        if i < 0:
             continue
-        i, j = int(u), int(v)
         for di in range(-r, r + 1):
             for dj in range(-r, r + 1):
                 if di * di + dj * dj <= r * r and 0 <= i + di < rows and 0 <= j + dj < cols:

@@ -35,7 +35,7 @@ from scipy import ndimage
 from navstack.config import StrictConfig, param
 from navstack.errors import PlanningError
 from navstack.geometry import FloatArray
-from navstack.planning.costmap import Costmap, CostmapConfig, bilinear_at
+from navstack.planning.costmap import Costmap, CostmapConfig, bilinear_at, cell_of
 from navstack.planning.elastic_band import BandCommand, ElasticBand, ElasticBandConfig
 from navstack.planning.global_planner import GlobalPlannerConfig, make_global_planner
 from navstack.planning.moving_goal import interception_time_s
@@ -250,8 +250,8 @@ def _unexplained(points: FloatArray, known: np.ndarray, x0: float, y0: float, s:
     out = np.zeros(len(points), dtype=np.bool_)
     for n in range(len(points)):
         px, py = points[n, 0], points[n, 1]
-        u, v = (py - y0) / s, (px - x0) / s
-        if not (0.0 <= u < known.shape[0] and 0.0 <= v < known.shape[1]) or known[int(u), int(v)]:
+        i, j = cell_of(known.shape[0], known.shape[1], px, py, x0, y0, s)
+        if i < 0 or known[i, j]:
             continue
         out[n] = True
         for m in range(len(cars)):
