@@ -83,8 +83,10 @@ def _sobel(image: np.ndarray, dx: int, dy: int) -> np.ndarray:
     return cv2.Sobel(image, cv2.CV_32F, dx, dy, ksize=3) * np.float32(0.125)
 
 
-def _standardised(values: np.ndarray) -> np.ndarray:
-    return (values - values.mean()) / max(float(values.std()), 1e-9)
+def _standardised(values: np.ndarray) -> tuple[np.ndarray, float]:
+    """(values - mean) / scale and the scale, max(std, 1e-9)."""
+    scale = max(float(values.std()), 1e-9)
+    return (values - values.mean()) / scale, scale
 
 
 def _overlap(size: int, shift: float) -> slice:
@@ -114,11 +116,11 @@ def refine_shift_px(prev: np.ndarray, following: np.ndarray, shift_px: ArrayLike
             patch = a[window]
             if patch.size < 16:
                 break
-            scale = max(float(patch.std()), 1e-9)          # _standardised(patch), its scale once
+            standardised_patch, scale = _standardised(patch)
             g = np.stack([gx[window].ravel(), gy[window].ravel()]) / scale
-            fixed = (window, (patch - patch.mean()) / scale, g, g @ g.T)
+            fixed = (window, standardised_patch, g, g @ g.T)
         _, standardised_patch, g, normal_matrix = fixed
-        error = standardised_patch - _standardised(_shifted(b, shift)[window])
+        error = standardised_patch - _standardised(_shifted(b, shift)[window])[0]
         delta = np.linalg.lstsq(normal_matrix, g @ error.ravel(), rcond=None)[0]
         shift += delta
         if np.abs(delta).max() < tolerance_px:
