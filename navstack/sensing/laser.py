@@ -96,11 +96,6 @@ class LaserScan:
         """Boolean mask of the beams with a return."""
         return np.isfinite(self.ranges_m)
 
-    def points_s(self) -> FloatArray:
-        """Hit points (n_beams, 2) in S, m; NaN rows for beams without a return."""
-        return self.ranges_m[:, None] * _beam_directions(self.angle_min_rad,
-                                                         self.angle_increment_rad, self.n_beams)
-
     def points_r(self, mount: LaserMount) -> FloatArray:
         """Hit points (n_beams, 2) in R, m; NaN rows for beams without a return."""
         points = self.ranges_m[:, None] * _beam_directions_r(
