@@ -72,7 +72,7 @@ from numba import njit
 
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
-from navstack.geometry import FloatArray
+from navstack.geometry import FloatArray, kernel_array
 from navstack.sensing.laser import LaserMount, LaserScan
 
 
@@ -475,11 +475,6 @@ def _corners(lines: FloatArray, covs: FloatArray, segments: FloatArray, spacing:
     return pairs[:count], points[:count], corner_covs[:count], angles[:count]
 
 
-def _xy(points: FloatArray) -> FloatArray:
-    """Points (n, 2) (or a 2 x 2 matrix) as a C-contiguous float array, as the kernels take them."""
-    return np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
-
-
 def _breakpoint_parameters(config: FeatureConfig) -> tuple[int, float, float]:
     """The bridged beam step, lambda (rad) and the noise margin (m) of the breakpoints."""
     return (config.max_gap_beams + 1, math.radians(config.breakpoint_incidence_deg),
@@ -490,15 +485,15 @@ def clusters(ranges_m: FloatArray, increment_rad: float, points_r: FloatArray,
              config: FeatureConfig) -> list[np.ndarray]:
     """Beam indices of each cluster of contiguous returns (step 2), in scan order."""
     beams = np.flatnonzero(np.isfinite(ranges_m))
-    bounds = _cluster_bounds(beams, ranges_m[beams], _xy(points_r[beams]), increment_rad,
-                             *_breakpoint_parameters(config))
+    bounds = _cluster_bounds(beams, ranges_m[beams], kernel_array(points_r[beams], -1, 2),
+                             increment_rad, *_breakpoint_parameters(config))
     return [beams[start:stop] for start, stop in itertools.pairwise(bounds) if stop > start]
 
 
 def split(points: FloatArray, threshold_m: float) -> list[Run]:
     """Iterative end-point fit: inclusive index runs (start, end), in order (step 3)."""
     starts, ends = np.empty(len(points), np.int64), np.empty(len(points), np.int64)
-    count = _split(_xy(points), threshold_m, starts, ends)
+    count = _split(kernel_array(points, -1, 2), threshold_m, starts, ends)
     return list(zip(starts[:count].tolist(), ends[:count].tolist(), strict=True))
 
 
@@ -506,14 +501,14 @@ def segment_clusters(points_r: FloatArray, clusters: list[Run], threshold_m: flo
     """Split, then merge and refine until nothing more merges (step 3): the runs of clusters
     (first, last) (in order) of points (n, 2), in order."""
     firsts, lasts = np.array(clusters, np.int64).reshape(-1, 2).T
-    starts, ends = _segment_clusters(_xy(points_r), np.ascontiguousarray(firsts),
+    starts, ends = _segment_clusters(kernel_array(points_r, -1, 2), np.ascontiguousarray(firsts),
                                      np.ascontiguousarray(lasts), threshold_m)
     return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
 def fit_line(points_r: FloatArray) -> tuple[float, float]:
     """Total-least-squares line (alpha rad, rho m), rho >= 0, through points (n >= 2, 2)."""
-    alpha, rho, _, _ = _fit(_xy(points_r))
+    alpha, rho, _, _ = _fit(kernel_array(points_r, -1, 2))
     return alpha, rho
 
 
@@ -522,15 +517,16 @@ def line_covariance(points_r: FloatArray, beam_dirs_r: FloatArray, alpha_rad: fl
     """First-order covariance (2, 2) of the TLS (alpha, rho) from range noise (step 4)."""
     cov = np.empty((2, 2))
     cx, cy = points_r.mean(axis=0)
-    _covariance(_xy(points_r), _xy(beam_dirs_r), alpha_rad, cx, cy, range_noise_m, cov)
+    _covariance(kernel_array(points_r, -1, 2), kernel_array(beam_dirs_r, -1, 2), alpha_rad,
+                cx, cy, range_noise_m, cov)
     return cov
 
 
 def intersect(first: LineFeature, second: LineFeature) -> tuple[FloatArray, FloatArray]:
     """Intersection point (2,) of two lines in R and its covariance (2, 2) (step 5)."""
     point, cov = np.empty(2), np.empty((2, 2))
-    _intersect(first.alpha_rad, first.rho_m, _xy(first.cov), second.alpha_rad, second.rho_m,
-               _xy(second.cov), point, cov)
+    _intersect(first.alpha_rad, first.rho_m, kernel_array(first.cov, 2, 2), second.alpha_rad,
+               second.rho_m, kernel_array(second.cov, 2, 2), point, cov)
     return point, cov
 
 
@@ -569,7 +565,7 @@ def extract_features(scan: LaserScan, mount: LaserMount, config: FeatureConfig =
                      points_r: FloatArray | None = None) -> ScanFeatures:
     """Lines and corners of one scan, in R; points_r is ``scan.points_r(mount)`` if the caller
     has it already."""
-    points = _xy(scan.points_r(mount) if points_r is None else points_r)
+    points = kernel_array(scan.points_r(mount) if points_r is None else points_r, -1, 2)
     lines, covs, segments, spacing, n_points = _scan_lines(
         scan.ranges_m, points, mount.x_m, mount.y_m, scan.angle_increment_rad,
         *_breakpoint_parameters(config), config.split_distance_m, config.min_points,

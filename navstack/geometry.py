@@ -19,6 +19,13 @@ from numpy.typing import ArrayLike, NDArray
 FloatArray = NDArray[np.float64]
 
 
+def kernel_array(values: ArrayLike, *shape: int) -> FloatArray:
+    """``values`` as a writable C-ordered float64 array of ``shape`` (-1 allowed), copied only
+    if it is not one already: numba compiles a kernel once per array type, and a read-only or
+    strided argument would compile (or load) another specialization."""
+    return np.require(values, np.float64, ("C", "W")).reshape(shape)
+
+
 def wrap_angle(angle: ArrayLike) -> FloatArray | float:
     """Wrap an angle (or array of angles) in rad to (-pi, pi]."""
     if isinstance(angle, float | int):      # one angle: the same float without numpy

@@ -52,7 +52,7 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, Pose2D, Twist2D, wrap_scalar_compiled
+from navstack.geometry import FloatArray, Pose2D, Twist2D, kernel_array, wrap_scalar_compiled
 from navstack.map import StaticMap
 
 DOF = 4
@@ -339,12 +339,6 @@ def _nees(x: FloatArray, P: FloatArray, truth: tuple[float, float, float, float]
                                                             + error[3] * solved[3])
 
 
-def _fresh(values: ArrayLike) -> FloatArray:
-    """A writable C-ordered float copy: the kernels are compiled for those (a read-only or
-    strided argument would compile, or load, another specialization)."""
-    return np.array(values, dtype=float)
-
-
 # ---------------------------------------------------------------- the filter
 class BeltEkf:
     """EKF over [x_r, y_r, theta_r, p_b] with static and car features.
@@ -452,8 +446,9 @@ class BeltEkf:
         lines, _ = self._tables()
         ux, uy = self._belt_direction
         row, d2 = _line_update(
-            self._x, self._P, lines, float(alpha_rad), float(rho_m), _fresh(cov),
-            _fresh(endpoints_r), ux, uy, self.config.gate_chi2, self.config.overlap_margin_m)
+            self._x, self._P, lines, float(alpha_rad), float(rho_m), kernel_array(cov, 2, 2),
+            kernel_array(endpoints_r, 2, 2), ux, uy, self.config.gate_chi2,
+            self.config.overlap_margin_m)
         if row < 0:
             return None
         return Association("line", bool(lines[row, _MOVING]), d2)
@@ -462,8 +457,8 @@ class BeltEkf:
         """Fuse one corner measured in R; None if it matches no mapped corner."""
         _, corners = self._tables()
         ux, uy = self._belt_direction
-        row, d2 = _corner_update(self._x, self._P, corners, _fresh(point_r), _fresh(cov), ux, uy,
-                                 self.config.gate_chi2)
+        row, d2 = _corner_update(self._x, self._P, corners, kernel_array(point_r, 2),
+                                 kernel_array(cov, 2, 2), ux, uy, self.config.gate_chi2)
         if row < 0:
             return None
         return Association("corner", bool(corners[row, _CORNER_MOVING]), d2)

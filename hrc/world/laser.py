@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
-from navstack.geometry import FloatArray, Pose2D
+from navstack.geometry import FloatArray, Pose2D, kernel_array
 from navstack.sensing.laser import LaserConfig, LaserScan
 
 ROBWORK3_LENGTH_M = 1.03
@@ -162,10 +162,8 @@ def cast_fan(origin_w: ArrayLike, angle_min_w_rad: float, angle_increment_rad: f
     Beam i points at ``angle_min_w_rad + i * angle_increment_rad`` in W.
     """
     ox, oy = np.asarray(origin_w, dtype=float).tolist()
-    # fresh C-ordered copies: the kernel is compiled for writable C arrays (a read-only or
-    # strided one would compile, or load, another specialization)
-    segs = np.array(segments_w, dtype=float).reshape(-1, 2, 2)
-    circles = _NO_CIRCLES if circles_w is None else np.array(circles_w, float).reshape(-1, 3)
+    segs = kernel_array(segments_w, -1, 2, 2)
+    circles = _NO_CIRCLES if circles_w is None else kernel_array(circles_w, -1, 3)
     ranges = np.empty(int(beams))
     _fan_ranges(ox, oy, float(angle_min_w_rad), float(angle_increment_rad), segs, circles, ranges)
     return ranges
