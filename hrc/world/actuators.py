@@ -93,8 +93,6 @@ class WheelActuators:
         # rows: steering angles, steering rates, drive rates
         self._state = np.array([steer, np.zeros(len(steer)),
                                 np.broadcast_to(initial_drive_rate_rad_s, steer.shape)], float)
-        self._gains_dt_s = math.nan
-        self._gains_of_dt = (math.nan, math.nan, math.nan)
 
     @property
     def steer_rad(self) -> FloatArray:
@@ -117,11 +115,12 @@ class WheelActuators:
         The actuators do not feel the tyre loads, so the world advances them over all its
         substeps at once.
         """
-        state = self._state
+        c, state = self.config, self._state
         wheels = state.shape[1]
-        steer_gain, drive_gain, max_change = self._gains(dt_s)
         _advance(state, per_wheel(steer_rate_cmd, wheels), per_wheel(drive_rate_cmd, wheels),
-                 self._max_steer_rate, steer_gain, drive_gain, max_change, dt_s, states)
+                 self._max_steer_rate, first_order_gain(c.steer_time_constant_s, dt_s),
+                 first_order_gain(c.drive_time_constant_s, dt_s),
+                 float(c.max_drive_accel_rad_s2 * dt_s), dt_s, states)
 
     def step(self, steer_rate_cmd: ArrayLike, drive_rate_cmd: ArrayLike, dt_s: float,
              steps: int = 1) -> list[tuple[list[float], list[float]]]:
@@ -130,17 +129,6 @@ class WheelActuators:
         states = np.empty((steps, 2, self._state.shape[1]))
         self.advance(steer_rate_cmd, drive_rate_cmd, dt_s, states)
         return [(steer, drive) for steer, drive in states.tolist()]
-
-    def _gains(self, dt_s: float) -> tuple[float, float, float]:
-        """(steering gain, drive gain, largest drive-rate change) of a step of dt_s, computed
-        for the first dt_s and kept while dt_s stays the same (the world's substep)."""
-        if self._gains_dt_s != dt_s:
-            c = self.config
-            self._gains_dt_s = dt_s
-            self._gains_of_dt = (first_order_gain(c.steer_time_constant_s, dt_s),
-                                 first_order_gain(c.drive_time_constant_s, dt_s),
-                                 float(c.max_drive_accel_rad_s2 * dt_s))
-        return self._gains_of_dt
 
     def measure(self, rng: np.random.Generator) -> WheelStates:
         """Encoder readings: noisy, the steering angle quantised."""
