@@ -96,12 +96,17 @@ class Association:
     d2: float
 
 
+def _left_normals(direction: FloatArray, lengths: FloatArray) -> FloatArray:
+    """Unit normals (K, 2), to the left, of segments with directions (K, 2) of these lengths."""
+    return direction[:, ::-1] * _LEFT_NORMAL / lengths[:, None]
+
+
 def lines_of_segments(segments_w: FloatArray,
                       viewpoint_w: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Unit normals n (K, 2), pointing from the viewpoint towards each segment's line, and
     rho = n . p_line (K,), for segments (K, 2, 2)."""
     direction = segments_w[:, 1] - segments_w[:, 0]
-    normal = direction[:, ::-1] * _LEFT_NORMAL / np.linalg.norm(direction, axis=1)[:, None]
+    normal = _left_normals(direction, np.linalg.norm(direction, axis=1))
     rho = np.einsum("ki,ki->k", normal, segments_w[:, 0])
     sign = np.where(rho - normal @ viewpoint_w < 0.0, -1.0, 1.0)   # flip towards the line
     normal *= sign[:, None]
@@ -117,7 +122,7 @@ def _line_table(segments_w: FloatArray, moving: np.ndarray,
     direction = segments_w[:, 1] - starts
     lengths = np.linalg.norm(direction, axis=1)
     units = direction / lengths[:, None]
-    normals = direction[:, ::-1] * _LEFT_NORMAL / lengths[:, None]
+    normals = _left_normals(direction, lengths)
     return np.column_stack([
         starts, normals, moving.astype(float), units, lengths,
         np.einsum("ki,ki->k", units, starts), np.where(moving, units @ belt_direction_w, 0.0),
