@@ -23,7 +23,10 @@ def kernel_array(values: ArrayLike, *shape: int) -> FloatArray:
     """``values`` as a writable C-ordered float64 array of ``shape`` (-1 allowed), copied only
     if it is not one already: numba compiles a kernel once per array type, and a read-only or
     strided argument would compile (or load) another specialization."""
-    return np.require(values, np.float64, ("C", "W")).reshape(shape)
+    array = np.asarray(values, dtype=np.float64)
+    if not (array.flags.c_contiguous and array.flags.writeable):
+        array = array.copy(order="C")
+    return array.reshape(shape)
 
 
 def wrap_angle(angle: ArrayLike) -> FloatArray | float:
