@@ -52,7 +52,14 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, Pose2D, Twist2D, kernel_array, wrap_scalar_compiled
+from navstack.geometry import (
+    FloatArray,
+    Pose2D,
+    Twist2D,
+    kernel_array,
+    wrap_angle,
+    wrap_scalar_compiled,
+)
 from navstack.map import StaticMap
 
 DOF = 4
@@ -334,14 +341,15 @@ def _predict(x: FloatArray, P: FloatArray, dt: float, previous: tuple[float, flo
         P[i, i] += q[i] * dt
 
 
-@njit(cache=True)
-def _nees(x: FloatArray, P: FloatArray, truth: tuple[float, float, float, float]) -> float:
-    """e^T P^-1 e of the error e = x - truth (its theta wrapped)."""
-    error = np.array([x[0] - truth[0], x[1] - truth[1], wrap_scalar_compiled(x[2] - truth[2]),
-                      x[3] - truth[3]])
-    solved = np.linalg.solve(P, error)
-    return (error[0] * solved[0] + error[1] * solved[1]) + (error[2] * solved[2]
-                                                            + error[3] * solved[3])
+def normalised_errors_squared(states: ArrayLike, covariances: ArrayLike,
+                              truths: ArrayLike) -> FloatArray:
+    """NEES e^T P^-1 e (N,) of states (N, 4) with covariances (N, 4, 4) against the true
+    states (N, 4), the error's theta wrapped."""
+    error = np.asarray(states, dtype=float) - np.asarray(truths, dtype=float)
+    error[:, 2] = wrap_angle(error[:, 2])
+    solved = np.linalg.solve(np.asarray(covariances, dtype=float), error[..., None])[..., 0]
+    return ((error[:, 0] * solved[:, 0] + error[:, 1] * solved[:, 1])
+            + (error[:, 2] * solved[:, 2] + error[:, 3] * solved[:, 3]))
 
 
 # ---------------------------------------------------------------- the filter
@@ -474,6 +482,5 @@ class BeltEkf:
 
     def nees(self, true_pose_w: Pose2D, true_p_b_m: float) -> float:
         """Normalised estimation error squared of the whole state (chi^2 with 4 dof)."""
-        truth = (float(true_pose_w.x), float(true_pose_w.y), float(true_pose_w.theta),
-                 float(true_p_b_m))
-        return _nees(self._x, self._P, truth)
+        truth = (true_pose_w.x, true_pose_w.y, true_pose_w.theta, true_p_b_m)
+        return float(normalised_errors_squared([self._x], [self._P], [truth])[0])

@@ -23,7 +23,7 @@ from hrc.world.physics import MovingFloorWorld
 from navstack.features import FeatureConfig, extract_features
 from navstack.geometry import Pose2D, Twist2D
 from navstack.kinematics import TwistFromWheels, WheelStates
-from navstack.localization import BeltEkf, EkfConfig
+from navstack.localization import BeltEkf, EkfConfig, normalised_errors_squared
 from navstack.odometry import RectifiedOdometry, WheelOdometry
 from navstack.robot import SwerveGeometry
 from navstack.sensing.laser import LaserConfig
@@ -149,12 +149,18 @@ class EkfLocalizer:
         log, ekf = self._log, self.ekf
         log["ekf_t_s"].append(t_s)
         log["ekf_state"].append(ekf.x)              # a new array each time
-        log["ekf_sigma"].append(ekf.sigma)
-        log["ekf_nees"].append(ekf.nees(true_pose_w, true_p_b_m))
-        log["true_p_b_m"].append(true_p_b_m)
+        log["ekf_covariance"].append(ekf.P)         # a copy too
+        log["true_state"].append((true_pose_w.x, true_pose_w.y, true_pose_w.theta, true_p_b_m))
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {name: np.asarray(values) for name, values in self._log.items()}
+        """The log; sigma and NEES of the EKF are derived here from its covariances."""
+        log = {name: np.asarray(values) for name, values in self._log.items()}
+        covariances, truths = log.pop("ekf_covariance", None), log.pop("true_state", None)
+        if covariances is not None:
+            log["ekf_sigma"] = np.sqrt(np.diagonal(covariances, axis1=1, axis2=2))
+            log["ekf_nees"] = normalised_errors_squared(log["ekf_state"], covariances, truths)
+            log["true_p_b_m"] = truths[:, 3]
+        return log
 
 
 
