@@ -171,10 +171,13 @@ class Layout:
 
     def cars_on_belt(self, p_b_m: float) -> tuple[int, ...]:
         """Indices of the cars whose centre is within the belt's extent at belt position p_b."""
+        return tuple(self._cars_on_belt_range(p_b_m))
+
+    def _cars_on_belt_range(self, p_b_m: float) -> range:
         base = p_b_m + self.cars.first_car_x_b_m
         first = math.ceil((base - self.belt.end_m) / self.cars.spacing_m - 1e-12)
         last = math.floor((base - self.belt.start_m) / self.cars.spacing_m + 1e-12)
-        return tuple(range(first, last + 1))
+        return range(first, last + 1)
 
     def car_corners_w(self, index: int, p_b_m: float) -> FloatArray:
         return rectangle_corners(self.cars.car_pose_w(index, p_b_m), self.cars.car_length_m,
@@ -275,27 +278,51 @@ class Layout:
     def _within_reach(self, pose_w: Pose2D, footprint_r: FloatArray, p_b_m: float
                       ) -> tuple[list[int], list[Box], list[int]]:
         """The walls (indices), boxes and cars (indices) a footprint at ``pose_w`` may hit:
-        those within its reach, the distance to its farthest corner plus ``_PRUNE_M``.
+        those within its reach, the distance to its farthest corner plus ``_PRUNE_M``. A wall
+        or box whose bounding circle is out of reach is passed over before its exact test.
 
         Each test is written ``not distance > reach``, so a NaN pose keeps every obstacle."""
         reach = max(math.hypot(x, y) for x, y in footprint_r.tolist()) + _PRUNE_M
         x, y, half = pose_w.x, pose_w.y, 0.5 * self.wall_thickness_m
-        walls = [k for k, wall in enumerate(self.walls)
-                 if not _point_segment_distance((x, y), wall.start, wall.end) > reach + half]
-        boxes = [box for box in self.boxes
-                 if not _rectangle_gap(x, y, box.pose_w, box.length_m, box.width_m) > reach]
+        walls = [k for k, (wall, (cx, cy, radius)) in enumerate(self._wall_circles)
+                 if not math.hypot(x - cx, y - cy) - radius > reach + half + _PRUNE_M
+                 and not _point_segment_distance((x, y), wall.start, wall.end) > reach + half]
+        boxes = [box for box, (cx, cy, radius) in self._box_circles
+                 if not math.hypot(x - cx, y - cy) - radius > reach + _PRUNE_M
+                 and not _rectangle_gap(x, y, box.pose_w, box.length_m, box.width_m) > reach]
         return walls, boxes, self._cars_within(pose_w, reach, p_b_m)
+
+    @cached_property
+    def _wall_circles(self) -> tuple[tuple[Segment, tuple[float, float, float]], ...]:
+        """Each wall with its bounding circle (centre x, y, radius; m, W)."""
+        return tuple((wall, (0.5 * (wall.start[0] + wall.end[0]),
+                             0.5 * (wall.start[1] + wall.end[1]), 0.5 * wall.length_m))
+                     for wall in self.walls)
+
+    @cached_property
+    def _box_circles(self) -> tuple[tuple[Box, tuple[float, float, float]], ...]:
+        """Each column and fixture with its bounding circle (centre x, y, radius; m, W)."""
+        return tuple((box, (box.pose_w.x, box.pose_w.y,
+                            0.5 * math.hypot(box.length_m, box.width_m)))
+                     for box in self.boxes)
 
     def _cars_within(self, pose_w: Pose2D, distance_m: float, p_b_m: float) -> list[int]:
         """The cars of :meth:`cars_on_belt` whose rectangle may be within ``distance_m`` of
-        ``pose_w``, tested in B, where car i is centred at (p_b + s_0 - i d, y_c) (Eq. 2)."""
+        ``pose_w``, tested in B, where car i is centred at (p_b + s_0 - i d, y_c) (Eq. 2);
+        only the indices near the robot's x_B (and one more each side) are tested."""
         cars, frame = self.cars, self.belt.frame_w
         c, s = math.cos(frame.theta), math.sin(frame.theta)
         dx, dy = pose_w.x - frame.x, pose_w.y - frame.y
         robot_x_b, robot_y_b = c * dx + s * dy, c * dy - s * dx
         along_m = distance_m + 0.5 * math.hypot(cars.car_length_m, cars.car_width_m)
+        indices = self._cars_on_belt_range(p_b_m)
+        if math.isfinite(robot_x_b):
+            base = p_b_m + cars.first_car_x_b_m - robot_x_b
+            first = math.floor((base - along_m) / cars.spacing_m) - 1
+            last = math.ceil((base + along_m) / cars.spacing_m) + 1
+            indices = range(max(indices.start, first), min(indices.stop, last + 1))
         near = []
-        for i in self.cars_on_belt(p_b_m):
+        for i in indices:
             car_x_b = p_b_m + cars.first_car_x_b_m - i * cars.spacing_m
             if abs(robot_x_b - car_x_b) > along_m:
                 continue            # too far along the belt, whatever the car's yaw

@@ -172,13 +172,14 @@ def point_polygon_distance_m(polygon: ArrayLike, point: ArrayLike) -> float:
     The point is inside if it lies left of every edge a -> b; else the distance is the
     smallest over the edges of ``|a + t (b - a) - p|``, t the projection of p on the edge
     clipped to [0, 1] (0 for an edge of zero length). Plain floats over the edges: a footprint
-    has four (a list of (x, y) pairs is taken as it is). NaN anywhere gives NaN.
+    has four (a list of (x, y) pairs, and a point as an (x, y) tuple of floats, are taken as
+    they are). NaN anywhere gives NaN.
     """
     vertices = polygon if isinstance(polygon, list) else \
         np.asarray(polygon, float).reshape(-1, 2).tolist()
     if not vertices:
         raise ValueError("point_polygon_distance_m: expected a polygon with vertices")
-    px, py = np.asarray(point, float).tolist()
+    px, py = point if isinstance(point, tuple) else np.asarray(point, float).tolist()
     inside, nearest = True, math.inf
     for (ax, ay), (bx, by) in zip(vertices, vertices[1:] + vertices[:1], strict=True):
         abx, aby = bx - ax, by - ay

@@ -237,7 +237,7 @@ class FactoryRun:
         pose = world.pose_w                 # the world does not move within the cycle
         footprint = pose.transform_xy(self._footprint_xy_r)         # world.footprint_w()
         if self.worker is not None:
-            floor = self.loop.surface.velocities_at([self.worker.position_w.tolist()], t_s)[0]
+            floor = self.loop.surface.velocities_at([self.worker.xy_w], t_s)[0]
             self.worker.step(t_s - self._last_t_s, true_p_b, footprint, floor)
         self._last_t_s = t_s
         if t_s + 1e-9 >= self._next_check_s:
@@ -289,7 +289,7 @@ class FactoryRun:
         log = self.log
         log.check_t_s.append(t_s)
         log.person_gap_m.append(gap)
-        log.worker_xy_w.append(tuple(self.worker.position_w) if self.worker else (math.nan,) * 2)
+        log.worker_xy_w.append(self.worker.xy_w if self.worker else (math.nan,) * 2)
         log.contact.append(hit)
 
     def _record(self, t_s: float, estimate: Pose2D, twist_r: Twist2D, true_p_b_m: float,

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, Pose2D, point_polygon_distance_m
+from navstack.geometry import FloatArray, Pose2D, point_polygon_distance_m, rotate_xy
 
 # (frame, x m, y m): "W" world, "I" the car at the station (x_I along the car, y_I left)
 DEFAULT_ROUND: tuple[tuple[str, float, float], ...] = (
@@ -61,56 +61,63 @@ class ScriptedWorker:
         self.round = round_
         self.rng = rng
         self.index = 0
-        self.position_w = self._waypoint_w(0, 0.0)
+        self.xy_w = self._waypoint_w(0, 0.0)    # (x, y) m in W, plain floats
         self.dwell_left_s = self._dwell()
         self.waited_s = 0.0
+
+    @property
+    def position_w(self) -> FloatArray:
+        return np.array(self.xy_w)
 
     def _dwell(self) -> float:
         return float(self.rng.uniform(self.config.dwell_min_s, self.config.dwell_max_s))
 
-    def _waypoint_w(self, index: int, p_b_m: float) -> FloatArray:
+    def _waypoint_w(self, index: int, p_b_m: float) -> tuple[float, float]:
         frame, x, y = self.round[index % len(self.round)]
         if frame == "W":
-            return np.array([x, y])
+            return x, y
         car: Pose2D = self.car_pose_w(p_b_m)
-        return car.transform([x, y])
+        x, y = rotate_xy(x, y, car.theta)
+        return x + car.x, y + car.y
 
     def step(self, dt_s: float, p_b_m: float, robot_footprint_w: ArrayLike,
-             floor_velocity_w: ArrayLike = (0.0, 0.0)) -> None:
+             floor_velocity_w: tuple[float, float] = (0.0, 0.0)) -> None:
         """Advance by ``dt_s``. Walking is relative to the floor: on the belt the worker is
         carried along with it, walking or standing."""
-        self.position_w = self.position_w + np.asarray(floor_velocity_w, float) * dt_s
+        (x, y), (floor_x, floor_y) = self.xy_w, floor_velocity_w
+        self.xy_w = x, y = x + floor_x * dt_s, y + floor_y * dt_s
         if self.dwell_left_s > 0.0:
             self.dwell_left_s -= dt_s
             return
-        target = self._waypoint_w(self.index + 1, p_b_m)
-        offset = target - self.position_w
-        distance = float(np.hypot(*offset))
+        target_x, target_y = self._waypoint_w(self.index + 1, p_b_m)
+        offset_x, offset_y = target_x - x, target_y - y
+        distance = float(np.hypot(offset_x, offset_y))
         if distance < 1e-6:
             self.index = (self.index + 1) % len(self.round)
             self.dwell_left_s = self._dwell()
             return
-        move = offset / distance * min(distance, self.config.speed_m_s * dt_s)
-        if self._closes_in_on_robot(move, robot_footprint_w):
+        step_m = min(distance, self.config.speed_m_s * dt_s)
+        moved = x + offset_x / distance * step_m, y + offset_y / distance * step_m
+        if self._closes_in_on_robot(moved, robot_footprint_w):
             self.waited_s += dt_s
             if self.waited_s >= self.config.give_way_s:
                 self.index, self.waited_s = (self.index + 1) % len(self.round), 0.0
             return
         self.waited_s = 0.0
-        self.position_w = self.position_w + move
+        self.xy_w = moved
 
-    def gap_m(self, footprint_w: ArrayLike, position_w: FloatArray | None = None) -> float:
+    def gap_m(self, footprint_w: ArrayLike, xy_w: tuple[float, float] | None = None) -> float:
         """Gap (m) between a footprint and the worker's disc (< 0: they overlap)."""
-        centre = self.position_w if position_w is None else position_w
+        centre = self.xy_w if xy_w is None else xy_w
         return point_polygon_distance_m(footprint_w, centre) - self.config.radius_m
 
-    def _closes_in_on_robot(self, move_w: FloatArray, footprint_w: ArrayLike) -> bool:
+    def _closes_in_on_robot(self, moved_xy_w: tuple[float, float], footprint_w: ArrayLike
+                            ) -> bool:
         """Whether this step would bring the worker nearer the robot, and within
         ``yield_distance_m`` of it."""
-        after = self.gap_m(footprint_w, self.position_w + move_w)
+        after = self.gap_m(footprint_w, moved_xy_w)
         return after <= self.config.yield_distance_m and after < self.gap_m(footprint_w)
 
     def circle_w(self) -> FloatArray:
         """[x, y, radius] (m, W) for the laser scanners."""
-        return np.array([[self.position_w[0], self.position_w[1], self.config.radius_m]])
-
+        return np.array([[*self.xy_w, self.config.radius_m]])
