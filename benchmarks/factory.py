@@ -11,15 +11,19 @@ the batch profile first, whose wall time is reported as ``warmup_s`` and left ou
 factors: a study pays it once per process. ``machine_reference_ms`` times a fixed workload,
 so that figures from different machines can be compared. One core means one: BLAS and OpenCV
 are held to one thread (their pools would otherwise add a second core's work to the wall
-time's credit). Prints a table and one JSON object.
+time's credit). Each profile is measured ``--repeats`` times back to back; every figure is
+the median over the repeats, and ``*_real_time_factor_min`` / ``_max`` give their spread.
+Prints a table and one JSON object.
 
     .venv/bin/python benchmarks/factory.py [--profile full|batch|both] [--iterations N]
+                                           [--repeats R]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import time
 from pathlib import Path
 
@@ -71,6 +75,16 @@ def measure(profile: str, iterations: int, goal_b_every: int) -> dict[str, float
     return result
 
 
+def measure_repeated(profile: str, iterations: int, goal_b_every: int, repeats: int
+                     ) -> dict[str, float]:
+    """:func:`measure` ``repeats`` times: the median of each figure, and the factor's range."""
+    runs = [measure(profile, iterations, goal_b_every) for _ in range(repeats)]
+    result = {key: statistics.median(run[key] for run in runs) for key in runs[0]}
+    factors = [run[f"{profile}_real_time_factor"] for run in runs]
+    return result | {f"{profile}_real_time_factor_min": min(factors),
+                     f"{profile}_real_time_factor_max": max(factors)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", choices=(*PROFILES, "both"), default="both",
@@ -78,11 +92,15 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=1, help="cars to serve (default 1)")
     parser.add_argument("--goal-b-every", type=int, default=0,
                         help="every K-th iteration also goes to Goal-B (default 0: never)")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="measurements of each profile; figures are their median (default 3)")
     args = parser.parse_args()
+    if args.repeats < 1 or args.iterations < 1:
+        parser.error("--repeats and --iterations: expected integers >= 1")
     cv2.setNumThreads(1)
     result = {"machine_reference_ms": machine_reference_ms()} | warm_up()
     for profile in PROFILES if args.profile == "both" else (args.profile,):
-        result |= measure(profile, args.iterations, args.goal_b_every)
+        result |= measure_repeated(profile, args.iterations, args.goal_b_every, args.repeats)
     report(result)
 
 
