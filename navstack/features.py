@@ -58,7 +58,9 @@ using 2D laser rangefinder", IROS 2005: split-and-merge; Borges & Aldon, J. Inte
 
 Steps 2-4 are one compiled loop nest (numba), :func:`_scan_lines`, over a scan's ranges and its
 points from step 1; it returns the lines as arrays, and step 5 is another one, :func:`_corners`,
-over those. The Python layer around them only builds the frozen feature values.
+over those; one kernel call per scan runs both (:func:`_scan_features`). :func:`feature_arrays`
+gives the features as those arrays (what the EKF fuses), :func:`extract_features` as frozen
+feature values.
 """
 
 from __future__ import annotations
@@ -66,6 +68,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -151,6 +154,21 @@ class ScanFeatures:
 
 Run = tuple[int, int]       # (start, end) indices of a run of points, inclusive
 IntArray = np.ndarray       # int64 indices
+
+
+class FeatureArrays(NamedTuple):
+    """The features of one scan in R as arrays, L lines and C corners (the rows of
+    :class:`LineFeature` and :class:`CornerFeature`)."""
+
+    lines: FloatArray               # (L, 2) alpha rad, rho m
+    line_covs: FloatArray           # (L, 2, 2)
+    endpoints_r: FloatArray         # (L, 2, 2) m
+    end_spacing_m: FloatArray       # (L, 2)
+    n_points: IntArray              # (L,)
+    corner_lines: IntArray          # (C, 2) indices into the lines
+    corner_points_r: FloatArray     # (C, 2) m
+    corner_covs: FloatArray         # (C, 2, 2) m^2
+    corner_angles_rad: FloatArray   # (C,)
 
 
 @njit(cache=True)
@@ -475,6 +493,25 @@ def _corners(lines: FloatArray, covs: FloatArray, segments: FloatArray, spacing:
     return pairs[:count], points[:count], corner_covs[:count], angles[:count]
 
 
+@njit(cache=True)
+def _scan_features(ranges_m: FloatArray, points_r: FloatArray, mount_x_m: float,
+                   mount_y_m: float, increment_rad: float, bridged: int, lam_rad: float,
+                   margin_m: float, threshold_m: float, min_points: int, range_noise_m: float,
+                   min_length_m: float, corner_max_gap_m: float, corner_gap_spacings: float,
+                   corner_min_angle_rad: float, corner_max_angle_rad: float) -> tuple[
+                       FloatArray, FloatArray, FloatArray, FloatArray, IntArray, IntArray,
+                       FloatArray, FloatArray, FloatArray]:
+    """The lines of one scan (:func:`_scan_lines`) and their corners (:func:`_corners`), as
+    the fields of :class:`FeatureArrays`."""
+    lines, covs, segments, spacing, n_points = _scan_lines(
+        ranges_m, points_r, mount_x_m, mount_y_m, increment_rad, bridged, lam_rad, margin_m,
+        threshold_m, min_points, range_noise_m, min_length_m)
+    pairs, points, corner_covs, angles = _corners(
+        lines, covs, segments, spacing, corner_max_gap_m, corner_gap_spacings,
+        corner_min_angle_rad, corner_max_angle_rad)
+    return lines, covs, segments, spacing, n_points, pairs, points, corner_covs, angles
+
+
 def _breakpoint_parameters(config: FeatureConfig) -> tuple[int, float, float]:
     """The bridged beam step, lambda (rad) and the noise margin (m) of the breakpoints."""
     return (config.max_gap_beams + 1, math.radians(config.breakpoint_incidence_deg),
@@ -539,12 +576,15 @@ def _line_features(lines: FloatArray, covs: FloatArray, segments: FloatArray,
                         spacing.tolist(), strict=True))
 
 
-def _corner_features(lines: FloatArray, covs: FloatArray, segments: FloatArray,
-                     spacing: FloatArray, config: FeatureConfig) -> tuple[CornerFeature, ...]:
-    """The corners (step 5) between lines given as arrays of :func:`_line_arrays`."""
-    pairs, points, corner_covs, angles = _corners(
-        lines, covs, segments, spacing, config.corner_max_gap_m, config.corner_gap_spacings,
-        math.radians(config.corner_min_angle_deg), math.radians(config.corner_max_angle_deg))
+def _corner_parameters(config: FeatureConfig) -> tuple[float, float, float, float]:
+    """The largest gap (m), the spacings added to it and the angle range (rad) of corners."""
+    return (config.corner_max_gap_m, config.corner_gap_spacings,
+            math.radians(config.corner_min_angle_deg), math.radians(config.corner_max_angle_deg))
+
+
+def _corner_features(pairs: IntArray, points: FloatArray, corner_covs: FloatArray,
+                     angles: FloatArray) -> tuple[CornerFeature, ...]:
+    """The corner features of the arrays of :func:`_corners` (made read-only)."""
     return tuple(CornerFeature(point, cov, (i, j), angle)
                  for point, cov, (i, j), angle
                  in zip(_readonly(points), _readonly(corner_covs), pairs.tolist(),
@@ -558,19 +598,23 @@ def find_corners(lines: tuple[LineFeature, ...] | list[LineFeature],
               np.array([line.cov for line in lines], float).reshape(-1, 2, 2),
               np.array([line.endpoints_r for line in lines], float).reshape(-1, 2, 2),
               np.array([line.end_spacing_m for line in lines], float).reshape(-1, 2)]
-    return _corner_features(*arrays, config)
+    return _corner_features(*_corners(*arrays, *_corner_parameters(config)))
+
+
+def feature_arrays(scan: LaserScan, mount: LaserMount, config: FeatureConfig = FeatureConfig(),
+                   points_r: FloatArray | None = None) -> FeatureArrays:
+    """Lines and corners of one scan, in R, as arrays; points_r is ``scan.points_r(mount)`` if
+    the caller has it already."""
+    points = kernel_array(scan.points_r(mount) if points_r is None else points_r, -1, 2)
+    return FeatureArrays(*_scan_features(
+        scan.ranges_m, points, mount.x_m, mount.y_m, scan.angle_increment_rad,
+        *_breakpoint_parameters(config), config.split_distance_m, config.min_points,
+        config.range_noise_m, config.min_length_m, *_corner_parameters(config)))
 
 
 def extract_features(scan: LaserScan, mount: LaserMount, config: FeatureConfig = FeatureConfig(),
                      points_r: FloatArray | None = None) -> ScanFeatures:
-    """Lines and corners of one scan, in R; points_r is ``scan.points_r(mount)`` if the caller
-    has it already."""
-    points = kernel_array(scan.points_r(mount) if points_r is None else points_r, -1, 2)
-    lines, covs, segments, spacing, n_points = _scan_lines(
-        scan.ranges_m, points, mount.x_m, mount.y_m, scan.angle_increment_rad,
-        *_breakpoint_parameters(config), config.split_distance_m, config.min_points,
-        config.range_noise_m, config.min_length_m)
-    # the corners first: _line_features makes the arrays read-only (a type of their own to numba)
-    corners = _corner_features(lines, covs, segments, spacing, config)
+    """Lines and corners of one scan, in R (:func:`feature_arrays` as feature values)."""
+    found = feature_arrays(scan, mount, config, points_r)
     return ScanFeatures(scan.stamp_s, scan.scanner,
-                        _line_features(lines, covs, segments, spacing, n_points), corners)
+                        _line_features(*found[:5]), _corner_features(*found[5:]))

@@ -314,6 +314,47 @@ def _corner_update(x: FloatArray, P: FloatArray, corners: FloatArray, z: FloatAr
 
 
 @njit(cache=True)
+def _nearest_car(x: FloatArray, car_line: tuple[float, float, float, float], ux: float,
+                 uy: float) -> int:
+    """The index of the car nearest the robot at state x (Eq. 2 solved for the index):
+    car_line is (origin x, origin y) of the belt in W, s_0 and the spacing d."""
+    origin_x, origin_y, first_car_x_b_m, spacing_m = car_line
+    along = ux * (x[0] - origin_x) + uy * (x[1] - origin_y)
+    return round((x[3] + first_car_x_b_m - along) / spacing_m)
+
+
+@njit(cache=True)
+def _fuse_scan(x: FloatArray, P: FloatArray, lines: FloatArray, corners: FloatArray,
+               measured_lines: FloatArray, line_covs: FloatArray, line_ends_r: FloatArray,
+               corner_lines: np.ndarray, corner_points_r: FloatArray, corner_covs: FloatArray,
+               used_lines: np.ndarray, first: int, ux: float, uy: float, gate_chi2: float,
+               margin_m: float, car_line: tuple[float, float, float, float], has_cars: bool,
+               nearest_car: int) -> tuple[int, int]:
+    """Fuse a scan's features from feature ``first`` on, in order (the lines, then the corners):
+    :func:`_line_update` for each line (used_lines[k] set if it matched), then
+    :func:`_corner_update` for each corner neither of whose lines (corner_lines (C, 2)) was
+    used. With cars, it stops after an update that moves the nearest car (:func:`_nearest_car`)
+    away from ``nearest_car``: the tables no longer hold the nearby cars. Returns (the next
+    feature, the number of features fused)."""
+    count, fused = len(measured_lines), 0
+    for k in range(first, count + len(corner_points_r)):
+        if k < count:
+            row, _ = _line_update(x, P, lines, measured_lines[k, 0], measured_lines[k, 1],
+                                  line_covs[k], line_ends_r[k], ux, uy, gate_chi2, margin_m)
+            used_lines[k] = row >= 0
+        elif used_lines[corner_lines[k - count, 0]] or used_lines[corner_lines[k - count, 1]]:
+            continue
+        else:
+            row, _ = _corner_update(x, P, corners, corner_points_r[k - count],
+                                    corner_covs[k - count], ux, uy, gate_chi2)
+        if row >= 0:
+            fused += 1
+            if has_cars and _nearest_car(x, car_line, ux, uy) != nearest_car:
+                return k + 1, fused
+    return count + len(corner_points_r), fused
+
+
+@njit(cache=True)
 def _predict(x: FloatArray, P: FloatArray, dt: float, previous: tuple[float, float, float, float],
              current: tuple[float, float, float, float],
              q: tuple[float, float, float, float]) -> None:
@@ -375,11 +416,12 @@ class BeltEkf:
         features = static_map.features_w
         self._static_lines = np.array([seg.points for seg in features.segments]).reshape(-1, 2, 2)
         self._static_corners = np.array(features.corners, dtype=float).reshape(-1, 2)
-        self._tables_cache: tuple[range | None, FloatArray, FloatArray] | None = None
+        self._tables_cache: tuple[int | None, FloatArray, FloatArray] | None = None
         cars = static_map.cars
-        # where the car line starts (W) and how it is spaced, for _car_indices
+        # where the car line starts (W) and how it is spaced, for _nearest_car
         self._car_line = None if cars is None else (
-            cars.belt.frame_w.x, cars.belt.frame_w.y, cars.first_car_x_b_m, cars.spacing_m)
+            float(cars.belt.frame_w.x), float(cars.belt.frame_w.y),
+            float(cars.first_car_x_b_m), float(cars.spacing_m))
 
     @property
     def x(self) -> FloatArray:
@@ -422,22 +464,24 @@ class BeltEkf:
                  (q_v, q_v, q_omega, q_b + float(belt_speed_sigma_m_s) ** 2 * dt_s))
 
     # ---------------------------------------------------------------- updates (Eq. 5)
+    def _nearest_car(self) -> int | None:
+        """The index of the car nearest the robot; None without cars."""
+        if self._car_line is None:
+            return None
+        return _nearest_car(self._x, self._car_line, *self._belt_direction)
+
     def _car_indices(self) -> range:
         """The cars near the robot (the previous, the nearest and the next)."""
-        origin_x, origin_y, first_car_x_b_m, spacing_m = self._car_line
-        ux, uy = self._belt_direction
-        x, y, _, p_b = self._x.tolist()
-        along = ux * (x - origin_x) + uy * (y - origin_y)
-        nearest = round((p_b + first_car_x_b_m - along) / spacing_m)
+        nearest = self._nearest_car()
         return range(nearest - 1, nearest + 2)
 
     def _tables(self) -> tuple[FloatArray, FloatArray]:
         """The mapped-line and mapped-corner tables: the static features, then the nearby
-        cars' at p_b = 0 (rebuilt when the nearby cars change)."""
-        indices = None if self.map.cars is None else self._car_indices()
-        if self._tables_cache is None or self._tables_cache[0] != indices:
+        cars' at p_b = 0 (rebuilt when the nearest car changes)."""
+        nearest = self._nearest_car()
+        if self._tables_cache is None or self._tables_cache[0] != nearest:
             segments, corners = [], []
-            for index in indices or ():
+            for index in () if nearest is None else range(nearest - 1, nearest + 2):
                 features = self.map.cars.car_features_w(index, 0.0)
                 segments += [seg.points for seg in features.segments]
                 corners += features.corners
@@ -445,7 +489,7 @@ class BeltEkf:
             points = np.concatenate((self._static_corners, np.reshape(corners, (-1, 2))))
             moving_lines = np.arange(len(lines)) >= len(self._static_lines)
             moving_corners = np.arange(len(points)) >= len(self._static_corners)
-            self._tables_cache = (indices, _line_table(lines, moving_lines, self.belt_direction_w),
+            self._tables_cache = (nearest, _line_table(lines, moving_lines, self.belt_direction_w),
                                   _corner_table(points, moving_corners))
         return self._tables_cache[1], self._tables_cache[2]
 
@@ -475,6 +519,29 @@ class BeltEkf:
         if row < 0:
             return None
         return Association("corner", bool(corners[row, _CORNER_MOVING]), d2)
+
+    def fuse_scan(self, lines: FloatArray, line_covs: FloatArray, line_ends_r: FloatArray,
+                  corner_lines: np.ndarray, corner_points_r: FloatArray,
+                  corner_covs: FloatArray) -> int:
+        """Fuse the features of one scan measured in R, in order, and return how many matched:
+        each line (alpha, rho) (L, 2) with its covariance (L, 2, 2) and endpoints (L, 2, 2), as
+        :meth:`update_line`; then each corner (C, 2) with its covariance (C, 2, 2), as
+        :meth:`update_corner`, unless one of its two lines (indices (C, 2) into the lines) was
+        used: a corner adds information only where neither of its lines did."""
+        ux, uy = self._belt_direction
+        gate, margin = self.config.gate_chi2, self.config.overlap_margin_m
+        has_cars = self._car_line is not None
+        car_line = self._car_line if has_cars else (0.0, 0.0, 0.0, 1.0)
+        used_lines = np.zeros(len(lines), dtype=np.bool_)
+        total, first, fused = len(lines) + len(corner_points_r), 0, 0
+        while first < total:       # the nearest car changed: on with the new tables
+            line_table, corner_table = self._tables()
+            first, more = _fuse_scan(
+                self._x, self._P, line_table, corner_table, lines, line_covs, line_ends_r,
+                corner_lines, corner_points_r, corner_covs, used_lines, first, ux, uy, gate,
+                margin, car_line, has_cars, self._tables_cache[0] if has_cars else 0)
+            fused += more
+        return fused
 
     def car_pose_w(self, index: int) -> Pose2D:
         """Eq. 2 at the estimated belt position."""

@@ -20,7 +20,7 @@ import numpy as np
 from hrc.experiments.environment import Environment
 from hrc.world.laser import LaserScannerSim
 from hrc.world.physics import MovingFloorWorld
-from navstack.features import FeatureConfig, extract_features
+from navstack.features import FeatureConfig, feature_arrays
 from navstack.geometry import Pose2D, Twist2D
 from navstack.kinematics import TwistFromWheels, WheelStates
 from navstack.localization import BeltEkf, EkfConfig, normalised_errors_squared
@@ -129,18 +129,10 @@ class EkfLocalizer:
             mount = self.laser.mounts[scan.scanner]
             points = scan.points_r(mount)
             points_r.append(points[scan.valid])
-            found = extract_features(scan, mount, self.features, points)
-            matched_lines = set()
-            for k, line in enumerate(found.lines):
-                if self.ekf.update_line(line.alpha_rad, line.rho_m, line.cov,
-                                        line.endpoints_r) is not None:
-                    matched_lines.add(k)
-                    used += 1
-            # a corner adds information only where neither of its lines was used
-            for corner in found.corners:
-                if not matched_lines & set(corner.lines) and \
-                        self.ekf.update_corner(corner.point_r, corner.cov) is not None:
-                    used += 1
+            found = feature_arrays(scan, mount, self.features, points)
+            used += self.ekf.fuse_scan(found.lines, found.line_covs, found.endpoints_r,
+                                       found.corner_lines, found.corner_points_r,
+                                       found.corner_covs)
         self._scan_points_w = self.ekf.pose_w.transform(np.concatenate(points_r))
         self._log["scan_t_s"].append(t_s)
         self._log["scan_features_used"].append(used)

@@ -238,3 +238,45 @@ def test_prediction_is_eq3_with_its_jacobian():
     error = np.array([x - t for x, t in zip(ekf.x, [1.01, -2.0, 3.0, 0.2], strict=True)])
     error[2] = wrap_angle(error[2])
     assert ekf.nees(truth, 0.2) == pytest.approx(error @ np.linalg.solve(ekf.P, error), rel=1e-12)
+
+
+def _scan_of_features(truth, rng):
+    """Lines (the room's, the nearest car's and one that matches nothing), their covariances
+    and endpoints, and corners on them (one on two lines that matched nothing, one that
+    matches nothing) as :meth:`BeltEkf.fuse_scan` takes them."""
+    segments = [*ROOM.segments, *CARS.car_features_w(0, 0.0).segments]
+    measured = [_line_measurement(segment, truth, rng, np.array([0.005, 0.01]))
+                for segment in segments]
+    measured.append((0.3, 40.0, np.diag([1e-4, 1e-4]), np.array([[40.0, -1.0], [40.0, 1.0]])))
+    corners = [_corner_measurement(np.array(corner), truth, rng, 0.01)
+               for corner in (*ROOM.corners, CARS.car_features_w(0, 0.0).corners[0])]
+    corners.append((np.array([30.0, 30.0]), np.eye(2) * 1e-4))
+    corner_lines = np.array([[0, 1], [len(measured) - 1, len(measured) - 1], [3, len(measured) - 1],
+                             [len(measured) - 1, len(measured) - 1]])
+    return measured, corner_lines, corners
+
+
+def test_fusing_a_scan_is_its_line_updates_then_the_corners_of_unused_lines():
+    rng = np.random.default_rng(9)
+    static_map = StaticMap(ROOM, BELT, CARS)
+    # between two cars (Eq. 2: nearest = round((p_b - x) / 6)): the estimate starts nearer car
+    # 1, the first line update moves it nearer car 0, and the tables change in mid-scan
+    truth = Pose2D(-2.97, -2.0, 0.1)
+    fused = BeltEkf(static_map, Pose2D(-3.03, -2.0, 0.1), 0.0, EkfConfig())
+    one_by_one = BeltEkf(static_map, Pose2D(-3.03, -2.0, 0.1), 0.0, EkfConfig())
+    measured, corner_lines, corners = _scan_of_features(truth, rng)
+    used_lines = [one_by_one.update_line(*line) is not None for line in measured]
+    used_corners = [not (used_lines[i] or used_lines[j]) and
+                    one_by_one.update_corner(*corner) is not None
+                    for (i, j), corner in zip(corner_lines, corners, strict=True)]
+    assert fused._nearest_car() == 1 and one_by_one._nearest_car() == 0
+    assert used_lines[:-1] == [True] * (len(measured) - 1) and not used_lines[-1]
+    assert used_corners == [False, True, False, False]  # corner 0 and 2: a line was used
+    used = fused.fuse_scan(np.array([line[:2] for line in measured]),
+                           np.array([line[2] for line in measured]),
+                           np.array([line[3] for line in measured]), corner_lines,
+                           np.array([corner[0] for corner in corners]),
+                           np.array([corner[1] for corner in corners]))
+    assert used == sum(used_lines) + sum(used_corners)
+    np.testing.assert_array_equal(fused.x, one_by_one.x)
+    np.testing.assert_array_equal(fused.P, one_by_one.P)
