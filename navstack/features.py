@@ -7,7 +7,7 @@ using 2D laser rangefinder", IROS 2005: split-and-merge; Borges & Aldon, J. Inte
 2004: adaptive breakpoints; Arras & Siegwart, SPIE 1997: line covariance):
 
 1. Points in R: ``p_i = R(yaw) r_i (cos phi_i, sin phi_i) + t_mount`` for the beams with a
-   return; u_i is the beam direction in R.
+   return (:func:`navstack.sensing.laser.hit_point_r`); u_i is the beam direction in R.
 2. Clusters: consecutive returns are split where more than ``max_gap_beams`` beams are missing
    or where the jump exceeds the adaptive breakpoint distance::
 
@@ -56,11 +56,11 @@ using 2D laser rangefinder", IROS 2005: split-and-merge; Borges & Aldon, J. Inte
    ``J blockdiag(C_1, C_2) J^T`` (the two lines' points are independent), that is
    ``sum_k (q_k^T C_k q_k) v_k v_k^T`` with ``v_k = A^-1 e_k`` and ``q_k = (-(t_k . p), 1)``.
 
-Steps 2-4 are one compiled loop nest (numba), :func:`_scan_lines`, over a scan's ranges and its
-points from step 1; it returns the lines as arrays, and step 5 is another one, :func:`_corners`,
-over those; one kernel call per scan runs both (:func:`_scan_features`). :func:`feature_arrays`
-gives the features as those arrays (what the EKF fuses), :func:`extract_features` as frozen
-feature values.
+Steps 2-4 are one compiled loop nest (numba), :func:`_scan_lines`, over a scan's returns and
+their points from step 1; it returns the lines as arrays, and step 5 is another one,
+:func:`_corners`, over those; one kernel call per scan runs steps 1-5 (:func:`_scan_features`).
+:func:`feature_arrays` gives the features as those arrays (what the EKF fuses) and the returns'
+points, :func:`extract_features` as frozen feature values.
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ from numba import njit
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
 from navstack.geometry import FloatArray, kernel_array
-from navstack.sensing.laser import LaserMount, LaserScan
+from navstack.sensing.laser import LaserMount, LaserScan, hit_point_r
 
 
 @dataclass(frozen=True)
@@ -169,6 +169,7 @@ class FeatureArrays(NamedTuple):
     corner_points_r: FloatArray     # (C, 2) m
     corner_covs: FloatArray         # (C, 2, 2) m^2
     corner_angles_rad: FloatArray   # (C,)
+    points_r: FloatArray            # (n, 2) m, the scan's returns (step 1), in scan order
 
 
 @njit(cache=True)
@@ -404,15 +405,13 @@ def _line_arrays(points: FloatArray, dirs: FloatArray, starts: IntArray, ends: I
 
 
 @njit(cache=True)
-def _scan_lines(ranges_m: FloatArray, points_r: FloatArray, mount_x_m: float, mount_y_m: float,
-                increment_rad: float, bridged: int, lam_rad: float, margin_m: float,
-                threshold_m: float, min_points: int, range_noise_m: float,
+def _scan_lines(beams: IntArray, ranges: FloatArray, points: FloatArray, mount_x_m: float,
+                mount_y_m: float, increment_rad: float, bridged: int, lam_rad: float,
+                margin_m: float, threshold_m: float, min_points: int, range_noise_m: float,
                 min_length_m: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray,
                                               IntArray]:
     """The lines of one scan (steps 2-4, as :func:`_line_arrays`), in scan order, from its
-    ranges and points (n_beams, 2) in R (NaN where there is no return)."""
-    beams = np.flatnonzero(np.isfinite(ranges_m))
-    ranges, points = ranges_m[beams], points_r[beams]                  # the returns
+    returns: their beam indices (ascending), ranges and points (n, 2) in R."""
     bounds = _cluster_bounds(beams, ranges, points, increment_rad, bridged, lam_rad, margin_m)
     big = np.flatnonzero(bounds[1:] - bounds[:-1] >= min_points)
     starts, ends = _segment_clusters(points, bounds[big], bounds[big + 1] - 1, threshold_m)
@@ -494,22 +493,29 @@ def _corners(lines: FloatArray, covs: FloatArray, segments: FloatArray, spacing:
 
 
 @njit(cache=True)
-def _scan_features(ranges_m: FloatArray, points_r: FloatArray, mount_x_m: float,
+def _scan_features(ranges_m: FloatArray, directions_r: FloatArray, mount_x_m: float,
                    mount_y_m: float, increment_rad: float, bridged: int, lam_rad: float,
                    margin_m: float, threshold_m: float, min_points: int, range_noise_m: float,
                    min_length_m: float, corner_max_gap_m: float, corner_gap_spacings: float,
                    corner_min_angle_rad: float, corner_max_angle_rad: float) -> tuple[
                        FloatArray, FloatArray, FloatArray, FloatArray, IntArray, IntArray,
-                       FloatArray, FloatArray, FloatArray]:
-    """The lines of one scan (:func:`_scan_lines`) and their corners (:func:`_corners`), as
-    the fields of :class:`FeatureArrays`."""
+                       FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The points of one scan's returns (step 1, from its ranges (n_beams,), NaN where there
+    is none, and the beams' directions (n_beams, 2) in R), their lines (:func:`_scan_lines`)
+    and corners (:func:`_corners`), as the fields of :class:`FeatureArrays`."""
+    beams = np.flatnonzero(np.isfinite(ranges_m))
+    ranges, points = ranges_m[beams], np.empty((len(beams), 2))
+    for i in range(len(beams)):
+        points[i, 0], points[i, 1] = hit_point_r(ranges[i], directions_r[beams[i], 0],
+                                                 directions_r[beams[i], 1], mount_x_m, mount_y_m)
     lines, covs, segments, spacing, n_points = _scan_lines(
-        ranges_m, points_r, mount_x_m, mount_y_m, increment_rad, bridged, lam_rad, margin_m,
+        beams, ranges, points, mount_x_m, mount_y_m, increment_rad, bridged, lam_rad, margin_m,
         threshold_m, min_points, range_noise_m, min_length_m)
-    pairs, points, corner_covs, angles = _corners(
+    pairs, corner_points, corner_covs, angles = _corners(
         lines, covs, segments, spacing, corner_max_gap_m, corner_gap_spacings,
         corner_min_angle_rad, corner_max_angle_rad)
-    return lines, covs, segments, spacing, n_points, pairs, points, corner_covs, angles
+    return (lines, covs, segments, spacing, n_points, pairs, corner_points, corner_covs, angles,
+            points)
 
 
 def _breakpoint_parameters(config: FeatureConfig) -> tuple[int, float, float]:
@@ -601,20 +607,18 @@ def find_corners(lines: tuple[LineFeature, ...] | list[LineFeature],
     return _corner_features(*_corners(*arrays, *_corner_parameters(config)))
 
 
-def feature_arrays(scan: LaserScan, mount: LaserMount, config: FeatureConfig = FeatureConfig(),
-                   points_r: FloatArray | None = None) -> FeatureArrays:
-    """Lines and corners of one scan, in R, as arrays; points_r is ``scan.points_r(mount)`` if
-    the caller has it already."""
-    points = kernel_array(scan.points_r(mount) if points_r is None else points_r, -1, 2)
+def feature_arrays(scan: LaserScan, mount: LaserMount,
+                   config: FeatureConfig = FeatureConfig()) -> FeatureArrays:
+    """Lines and corners of one scan from the scanner on ``mount``, in R, as arrays."""
     return FeatureArrays(*_scan_features(
-        scan.ranges_m, points, mount.x_m, mount.y_m, scan.angle_increment_rad,
+        scan.ranges_m, scan.directions_r(mount), mount.x_m, mount.y_m, scan.angle_increment_rad,
         *_breakpoint_parameters(config), config.split_distance_m, config.min_points,
         config.range_noise_m, config.min_length_m, *_corner_parameters(config)))
 
 
-def extract_features(scan: LaserScan, mount: LaserMount, config: FeatureConfig = FeatureConfig(),
-                     points_r: FloatArray | None = None) -> ScanFeatures:
+def extract_features(scan: LaserScan, mount: LaserMount,
+                     config: FeatureConfig = FeatureConfig()) -> ScanFeatures:
     """Lines and corners of one scan, in R (:func:`feature_arrays` as feature values)."""
-    found = feature_arrays(scan, mount, config, points_r)
+    found = feature_arrays(scan, mount, config)
     return ScanFeatures(scan.stamp_s, scan.scanner,
-                        _line_features(*found[:5]), _corner_features(*found[5:]))
+                        _line_features(*found[:5]), _corner_features(*found[5:9]))

@@ -126,10 +126,8 @@ class EkfLocalizer:
         points_r = []
         for scan in self.laser.scan_all(true_pose_w, t_s, obstacles,
                                         self.environment.obstacle_circles_w()):
-            mount = self.laser.mounts[scan.scanner]
-            points = scan.points_r(mount)
-            points_r.append(points[scan.valid])
-            found = feature_arrays(scan, mount, self.features, points)
+            found = feature_arrays(scan, self.laser.mounts[scan.scanner], self.features)
+            points_r.append(found.points_r)
             used += self.ekf.fuse_scan(found.lines, found.line_covs, found.endpoints_r,
                                        found.corner_lines, found.corner_points_r,
                                        found.corner_covs)

@@ -29,7 +29,8 @@ all segments (same result). The measured range is::
 
 Every sweep draws 2 x beams random numbers from the generator passed in (the noise, then the
 dropouts' uniforms), whatever the scene, so a run is the same for a seed; the kernel
-:func:`_measure` only applies them.
+:func:`_measure` only applies them. A sweep is one kernel call, :func:`_sweep` (the fan, then
+the measurement).
 """
 
 from __future__ import annotations
@@ -155,6 +156,16 @@ def _measure(ranges: FloatArray, noise: FloatArray, uniform: FloatArray, sigma_m
             ranges[i] = max(ranges[i] + sigma_m * noise[i], 0.0)
 
 
+@njit(cache=True)
+def _sweep(ox: float, oy: float, angle_min_w_rad: float, angle_increment_rad: float,
+           segments: FloatArray, circles: FloatArray, noise: FloatArray, uniform: FloatArray,
+           sigma_m: float, dropout_probability: float, range_max_m: float,
+           ranges: FloatArray) -> None:
+    """The measured ranges (B,) of one sweep: :func:`_fan_ranges`, then :func:`_measure`."""
+    _fan_ranges(ox, oy, angle_min_w_rad, angle_increment_rad, segments, circles, ranges)
+    _measure(ranges, noise, uniform, sigma_m, dropout_probability, range_max_m)
+
+
 def cast_fan(origin_w: ArrayLike, angle_min_w_rad: float, angle_increment_rad: float,
              beams: int, segments_w: ArrayLike, circles_w: ArrayLike | None = None) -> FloatArray:
     """True range (beams,) in m of a uniform fan of beams from ``origin_w``; inf: no hit.
@@ -176,10 +187,12 @@ class LaserScannerSim:
         self.config = config
         self.mounts = config.laser_mounts
         self._rng = rng
+        self._mount_poses_r = tuple(mount.pose_r for mount in self.mounts)
+        self._angles_rad = (config.angle_min_rad, config.angle_increment_rad)
 
     def sensor_pose_w(self, scanner: int, robot_pose_w: Pose2D) -> Pose2D:
         """Pose of scanner frame S in W."""
-        return robot_pose_w.compose(self.mounts[scanner].pose_r)
+        return robot_pose_w.compose(self._mount_poses_r[scanner])
 
     def true_ranges(self, scanner: int, robot_pose_w: Pose2D, segments_w: ArrayLike,
                     circles_w: ArrayLike | None = None) -> FloatArray:
@@ -195,17 +208,26 @@ class LaserScannerSim:
         ``segments_w`` (N, 2, 2): wall / obstacle segments in W, m; ``circles_w`` (M, 3):
         [x, y, radius] in W, m.
         """
-        c = self.config
-        ranges = self.true_ranges(scanner, robot_pose_w, segments_w, circles_w)
-        noise = self._rng.standard_normal(c.beams)
-        uniform = self._rng.random(c.beams)
-        _measure(ranges, noise, uniform, c.range_noise_m, c.dropout_probability, c.range_max_m)
-        ranges.setflags(write=False)
-        return LaserScan(float(t_s), scanner, c.angle_min_rad, c.angle_increment_rad, ranges,
-                         c.range_max_m)
+        return self._sweep(scanner, robot_pose_w, float(t_s), kernel_array(segments_w, -1, 2, 2),
+                           _NO_CIRCLES if circles_w is None else kernel_array(circles_w, -1, 3))
 
     def scan_all(self, robot_pose_w: Pose2D, t_s: float, segments_w: ArrayLike,
                  circles_w: ArrayLike | None = None) -> tuple[LaserScan, ...]:
         """One sweep of every scanner, in mount order, all stamped ``t_s``."""
-        return tuple(self.scan(k, robot_pose_w, t_s, segments_w, circles_w)
+        segments = kernel_array(segments_w, -1, 2, 2)
+        circles = _NO_CIRCLES if circles_w is None else kernel_array(circles_w, -1, 3)
+        return tuple(self._sweep(k, robot_pose_w, float(t_s), segments, circles)
                      for k in range(len(self.mounts)))
+
+    def _sweep(self, scanner: int, robot_pose_w: Pose2D, t_s: float, segments: FloatArray,
+               circles: FloatArray) -> LaserScan:
+        """:meth:`scan` with the segments and circles as kernel arrays."""
+        c, (angle_min_rad, increment_rad) = self.config, self._angles_rad
+        pose_s = self.sensor_pose_w(scanner, robot_pose_w)
+        noise = self._rng.standard_normal(c.beams)
+        uniform = self._rng.random(c.beams)
+        ranges = np.empty(c.beams)
+        _sweep(pose_s.x, pose_s.y, pose_s.theta + angle_min_rad, increment_rad, segments, circles,
+               noise, uniform, c.range_noise_m, c.dropout_probability, c.range_max_m, ranges)
+        ranges.setflags(write=False)
+        return LaserScan(t_s, scanner, angle_min_rad, increment_rad, ranges, c.range_max_m)

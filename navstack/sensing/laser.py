@@ -12,7 +12,8 @@ the range ``r_i``; the point it hit is::
     p_S = r_i (cos phi_i, sin phi_i),        p_R = R(yaw_k) p_S + (x_k, y_k)
                                                  = r_i R(yaw_k) (cos phi_i, sin phi_i) + (x_k, y_k)
 
-(the beams' directions in S and in R are the same for every sweep: each is computed once).
+(the beams' directions in S and in R are the same for every sweep: each is computed once;
+:func:`hit_point_r` is the second equation, for compiled kernels too).
 
 A range is NaN when the beam returned nothing: beyond ``range_max_m``, or a dropout.
 With the default mounts (front-left corner looking +45 deg, back-right corner looking -135 deg)
@@ -28,6 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
@@ -56,6 +58,25 @@ def _beam_directions_r(angle_min_rad: float, angle_increment_rad: float, n_beams
     directions = rotate(_beam_directions(angle_min_rad, angle_increment_rad, n_beams), yaw_rad)
     directions.flags.writeable = False
     return directions
+
+
+@njit(cache=True)
+def hit_point_r(range_m: float, direction_x: float, direction_y: float, mount_x_m: float,
+                mount_y_m: float) -> tuple[float, float]:
+    """``p_R = r_i u_i + (x_k, y_k)``: the point hit at range_m along the beam with direction
+    u_i = R(yaw_k) (cos phi_i, sin phi_i) in R, from the scanner at (x_k, y_k) in R."""
+    return range_m * direction_x + mount_x_m, range_m * direction_y + mount_y_m
+
+
+@njit(cache=True)
+def _hit_points_r(ranges_m: FloatArray, directions_r: FloatArray, mount_x_m: float,
+                  mount_y_m: float) -> FloatArray:
+    """:func:`hit_point_r` of every beam (n_beams, 2); NaN rows where the range is NaN."""
+    points = np.empty((len(ranges_m), 2))
+    for i in range(len(ranges_m)):
+        points[i, 0], points[i, 1] = hit_point_r(ranges_m[i], directions_r[i, 0],
+                                                 directions_r[i, 1], mount_x_m, mount_y_m)
+    return points
 
 
 @dataclass(frozen=True)
@@ -96,12 +117,15 @@ class LaserScan:
         """Boolean mask of the beams with a return."""
         return np.isfinite(self.ranges_m)
 
+    def directions_r(self, mount: LaserMount) -> FloatArray:
+        """The beams' unit vectors (n_beams, 2) in R from the scanner on ``mount`` (read-only,
+        shared by every sweep)."""
+        return _beam_directions_r(self.angle_min_rad, self.angle_increment_rad, self.n_beams,
+                                  mount.yaw_rad)
+
     def points_r(self, mount: LaserMount) -> FloatArray:
         """Hit points (n_beams, 2) in R, m; NaN rows for beams without a return."""
-        points = self.ranges_m[:, None] * _beam_directions_r(
-            self.angle_min_rad, self.angle_increment_rad, self.n_beams, mount.yaw_rad)
-        points += (mount.x_m, mount.y_m)
-        return points
+        return _hit_points_r(self.ranges_m, self.directions_r(mount), mount.x_m, mount.y_m)
 
 
 @dataclass(frozen=True)
