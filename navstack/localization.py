@@ -63,6 +63,9 @@ from navstack.geometry import (
 from navstack.map import StaticMap
 
 DOF = 4
+# a state, or a row of H: the search loops pass these, nu and H as tuples (values to numba;
+# small array arguments cost more per candidate than the arithmetic)
+Row = tuple[float, float, float, float]
 _LEFT_NORMAL = np.array([-1.0, 1.0])  # (d_x, d_y)[::-1] * this = (-d_y, d_x), exactly
 
 # columns of the mapped-line table, one row per mapped segment (a car's at p_b = 0)
@@ -162,27 +165,23 @@ def _mul(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 @njit(cache=True)
-def _hph(H: FloatArray, P: FloatArray, i: int, j: int) -> float:
-    """Element (i, j) of H P H^T."""
-    total = 0.0
-    for k in range(DOF):
-        row = 0.0
-        for m in range(DOF):
-            row += P[k, m] * H[j, m]
-        total += H[i, k] * row
-    return total
-
-
-@njit(cache=True)
-def _innovation_covariance(H: FloatArray, P: FloatArray, R: FloatArray
+def _innovation_covariance(H: tuple[Row, Row], P: FloatArray, R: FloatArray
                            ) -> tuple[float, float, float, float]:
-    """S = H P H^T + R of a 2-row H, as (S_00, S_01, S_10, S_11)."""
-    return (_hph(H, P, 0, 0) + R[0, 0], _hph(H, P, 0, 1) + R[0, 1],
-            _hph(H, P, 1, 0) + R[1, 0], _hph(H, P, 1, 1) + R[1, 1])
+    """S = H P H^T + R of a 2-row H, as (S_00, S_01, S_10, S_11): with the rows
+    ``(P H^T)_k. = sum_m P_km H_.m`` of P H^T, ``(H P H^T)_ij = sum_k H_ik (P H^T)_kj``."""
+    s00 = s01 = s10 = s11 = 0.0
+    for k in range(DOF):
+        ph0 = ph1 = 0.0
+        for m in range(DOF):
+            ph0 += P[k, m] * H[0][m]
+            ph1 += P[k, m] * H[1][m]
+        s00, s01 = s00 + H[0][k] * ph0, s01 + H[0][k] * ph1
+        s10, s11 = s10 + H[1][k] * ph0, s11 + H[1][k] * ph1
+    return s00 + R[0, 0], s01 + R[0, 1], s10 + R[1, 0], s11 + R[1, 1]
 
 
 @njit(cache=True)
-def _d2(nu: FloatArray, H: FloatArray, P: FloatArray, R: FloatArray) -> float:
+def _d2(nu: tuple[float, float], H: tuple[Row, Row], P: FloatArray, R: FloatArray) -> float:
     """The Mahalanobis distance d^2 = nu^T S^-1 nu, S = H P H^T + R, with S^-1 the 2x2
     inverse written out."""
     s00, s01, s10, s11 = _innovation_covariance(H, P, R)
@@ -191,11 +190,15 @@ def _d2(nu: FloatArray, H: FloatArray, P: FloatArray, R: FloatArray) -> float:
 
 
 @njit(cache=True)
-def _update(x: FloatArray, P: FloatArray, nu: FloatArray, H: FloatArray, R: FloatArray) -> None:
+def _update(x: FloatArray, P: FloatArray, nu: tuple[float, float], H_rows: tuple[Row, Row],
+            R: FloatArray) -> None:
     """Update x and P in place: S = H P H^T + R, K = P H^T S^-1, x += K nu (theta wrapped)
     and the Joseph form P = (I - K H) P (I - K H)^T + K R K^T."""
-    s00, s01, s10, s11 = _innovation_covariance(H, P, R)
+    s00, s01, s10, s11 = _innovation_covariance(H_rows, P, R)
     det = s00 * s11 - s01 * s10
+    H = np.empty((2, DOF))
+    for j in range(DOF):
+        H[0, j], H[1, j] = H_rows[0][j], H_rows[1][j]
     PHt = _mul(P, H.T)
     K = np.empty((DOF, 2))
     for i in range(DOF):            # P H^T S^-1, S^-1 = [[s11, -s01], [-s10, s00]] / det S
@@ -214,22 +217,23 @@ def _update(x: FloatArray, P: FloatArray, nu: FloatArray, H: FloatArray, R: Floa
 
 
 @njit(cache=True)
-def _overlaps(lines: FloatArray, k: int, ends_w: FloatArray, p_b_m: float,
-              margin_m: float) -> bool:
-    """Whether the measured segment (endpoints (2, 2) in W) overlaps mapped line k within the
+def _overlaps(lines: FloatArray, k: int, ends_w: tuple[tuple[float, float], tuple[float, float]],
+              p_b_m: float, margin_m: float) -> bool:
+    """Whether the measured segment (its endpoints in W) overlaps mapped line k within the
     margin: the endpoints' positions along it, s = t . p - (t . start + p_b t . u_b), reach
     into [-margin, length + margin]."""
     start = lines[k, _START_ALONG] + p_b_m * lines[k, _ALONG_PER_P_B]
-    s_a = (ends_w[0, 0] * lines[k, _UNIT_X] + ends_w[0, 1] * lines[k, _UNIT_Y]) - start
-    s_b = (ends_w[1, 0] * lines[k, _UNIT_X] + ends_w[1, 1] * lines[k, _UNIT_Y]) - start
+    (ax, ay), (bx, by) = ends_w
+    s_a = (ax * lines[k, _UNIT_X] + ay * lines[k, _UNIT_Y]) - start
+    s_b = (bx * lines[k, _UNIT_X] + by * lines[k, _UNIT_Y]) - start
     return max(s_a, s_b) >= -margin_m and min(s_a, s_b) <= lines[k, _LENGTH] + margin_m
 
 
 @njit(cache=True)
-def _line_model(lines: FloatArray, k: int, alpha: float, rho: float, x: FloatArray,
-                ux: float, uy: float, nu: FloatArray, H: FloatArray) -> None:
-    """Fill in the innovation nu (alpha, rho) of a measured line against mapped line k and
-    the rho row of H (the alpha row is [0, 0, -1, 0])."""
+def _line_model(lines: FloatArray, k: int, alpha: float, rho: float, x: Row, ux: float,
+                uy: float) -> tuple[tuple[float, float], tuple[Row, Row]]:
+    """The innovation nu (alpha, rho) of a measured line against mapped line k, at the state
+    x, and H."""
     start_x, start_y = lines[k, _START_X], lines[k, _START_Y]
     nx, ny = lines[k, _NORMAL_X], lines[k, _NORMAL_Y]
     moving = lines[k, _MOVING] != 0.0
@@ -240,10 +244,8 @@ def _line_model(lines: FloatArray, k: int, alpha: float, rho: float, x: FloatArr
     if rho_w - n_dot_p < 0.0:                      # orient the normal away from the robot
         nx, ny, rho_w, n_dot_p = -nx, -ny, -rho_w, -n_dot_p
         normal_angle = lines[k, _FLIPPED_ANGLE]
-    nu[0] = wrap_scalar_compiled(alpha - (normal_angle - x[2]))
-    nu[1] = rho - (rho_w - n_dot_p)
-    H[1, 0], H[1, 1] = -nx, -ny
-    H[1, 3] = nx * ux + ny * uy if moving else 0.0
+    nu = (wrap_scalar_compiled(alpha - (normal_angle - x[2])), rho - (rho_w - n_dot_p))
+    return nu, ((0.0, 0.0, -1.0, 0.0), (-nx, -ny, 0.0, nx * ux + ny * uy if moving else 0.0))
 
 
 @njit(cache=True)
@@ -253,62 +255,59 @@ def _line_update(x: FloatArray, P: FloatArray, lines: FloatArray, alpha_rad: flo
     """(row, d^2) of the mapped line that a line measured in R overlaps with the smallest d^2
     inside the gate, and x, P updated with it in place; row -1 (x, P unchanged) if none."""
     alpha, rho = canonical_line(alpha_rad, rho_m)
+    state = (x[0], x[1], x[2], x[3])
     c, s = math.cos(x[2]), math.sin(x[2])
-    ends_w = np.empty((2, 2))
-    for k in range(2):
-        ax, ay = endpoints_r[k, 0], endpoints_r[k, 1]
-        ends_w[k, 0], ends_w[k, 1] = ax * c - ay * s + x[0], ax * s + ay * c + x[1]
-    nu, H = np.empty(2), np.zeros((2, DOF))
-    H[0, 2] = -1.0
+    (ax, ay), (bx, by) = (endpoints_r[0, 0], endpoints_r[0, 1]), (endpoints_r[1, 0],
+                                                                  endpoints_r[1, 1])
+    ends_w = ((ax * c - ay * s + x[0], ax * s + ay * c + x[1]),
+              (bx * c - by * s + x[0], bx * s + by * c + x[1]))
     best, best_d2 = -1, gate_chi2
     for k in range(len(lines)):
         if _overlaps(lines, k, ends_w, x[3], margin_m):
-            _line_model(lines, k, alpha, rho, x, ux, uy, nu, H)
+            nu, H = _line_model(lines, k, alpha, rho, state, ux, uy)
             d2 = _d2(nu, H, P, R)
             if d2 < best_d2:
                 best, best_d2 = k, d2
     if best >= 0:
-        _line_model(lines, best, alpha, rho, x, ux, uy, nu, H)
+        nu, H = _line_model(lines, best, alpha, rho, state, ux, uy)
         _update(x, P, nu, H, R)
     return best, best_d2
 
 
 @njit(cache=True)
-def _corner_model(corners: FloatArray, k: int, z: FloatArray, x: FloatArray, c: float,
-                  s: float, ux: float, uy: float, nu: FloatArray, H: FloatArray) -> None:
-    """Fill in the innovation nu = z - R(theta)^T (c_W - p_r) of a measured corner against
-    mapped corner k, and H = [-R^T, dR^T/dtheta (c_W - p_r), R^T dc_W/dp_b]; (c, s) is
-    (cos theta, sin theta)."""
+def _corner_model(corners: FloatArray, k: int, z: tuple[float, float], x: Row, c: float,
+                  s: float, ux: float, uy: float
+                  ) -> tuple[tuple[float, float], tuple[Row, Row]]:
+    """The innovation nu = z - R(theta)^T (c_W - p_r) of a measured corner against mapped
+    corner k, at the state x, and H = [-R^T, dR^T/dtheta (c_W - p_r), R^T dc_W/dp_b]; (c, s)
+    is (cos theta, sin theta)."""
     moving = corners[k, _CORNER_MOVING] != 0.0
     corner_x, corner_y = corners[k, _CORNER_X], corners[k, _CORNER_Y]
     if moving:
         corner_x, corner_y = corner_x + ux * x[3], corner_y + uy * x[3]
     rel_x, rel_y = corner_x - x[0], corner_y - x[1]
-    nu[0] = z[0] - (c * rel_x + s * rel_y)
-    nu[1] = z[1] - (-s * rel_x + c * rel_y)
-    H[0, 0], H[0, 1], H[0, 2] = -c, -s, -s * rel_x + c * rel_y
-    H[1, 0], H[1, 1], H[1, 2] = s, -c, -c * rel_x - s * rel_y
-    H[0, 3] = c * ux + s * uy if moving else 0.0
-    H[1, 3] = -s * ux + c * uy if moving else 0.0
+    nu = (z[0] - (c * rel_x + s * rel_y), z[1] - (-s * rel_x + c * rel_y))
+    return nu, ((-c, -s, -s * rel_x + c * rel_y, c * ux + s * uy if moving else 0.0),
+                (s, -c, -c * rel_x - s * rel_y, -s * ux + c * uy if moving else 0.0))
 
 
 @njit(cache=True)
-def _corner_update(x: FloatArray, P: FloatArray, corners: FloatArray, z: FloatArray,
+def _corner_update(x: FloatArray, P: FloatArray, corners: FloatArray, z_r: FloatArray,
                    R: FloatArray, ux: float, uy: float,
                    gate_chi2: float) -> tuple[int, float]:
     """(row, d^2) of the mapped corner with the smallest d^2 to a corner measured in R, if
     inside the gate, and x, P updated with it in place; row -1 (x, P unchanged) if none."""
-    nu, H = np.empty(2), np.empty((2, DOF))
+    z, state = (z_r[0], z_r[1]), (x[0], x[1], x[2], x[3])
     c, s = math.cos(x[2]), math.sin(x[2])
     best, best_d2 = -1, np.inf
     for k in range(len(corners)):
-        _corner_model(corners, k, z, x, c, s, ux, uy, nu, H)
+        nu, H = _corner_model(corners, k, z, state, c, s, ux, uy)
         d2 = _d2(nu, H, P, R)
         if d2 < best_d2:
             best, best_d2 = k, d2
     if best < 0 or not best_d2 < gate_chi2:
         return -1, best_d2
-    _corner_model(corners, best, z, x, c, s, ux, uy, nu, H)
+    nu, H = _corner_model(corners, best, z, state, c, s, ux, uy)
     _update(x, P, nu, H, R)
     return best, best_d2
 
