@@ -7,7 +7,7 @@ using 2D laser rangefinder", IROS 2005: split-and-merge; Borges & Aldon, J. Inte
 2004: adaptive breakpoints; Arras & Siegwart, SPIE 1997: line covariance):
 
 1. Points in R: ``p_i = R(yaw) r_i (cos phi_i, sin phi_i) + t_mount`` for the beams with a
-   return (:func:`navstack.sensing.laser.hit_point_r`); u_i is the beam direction in R.
+   return (:func:`navstack.sensing.laser.returns_r`); u_i is the beam direction in R.
 2. Clusters: consecutive returns are split where more than ``max_gap_beams`` beams are missing
    or where the jump exceeds the adaptive breakpoint distance::
 
@@ -58,9 +58,10 @@ using 2D laser rangefinder", IROS 2005: split-and-merge; Borges & Aldon, J. Inte
 
 Steps 2-4 are one compiled loop nest (numba), :func:`_scan_lines`, over a scan's returns and
 their points from step 1; it returns the lines as arrays, and step 5 is another one,
-:func:`_corners`, over those; one kernel call per scan runs steps 1-5 (:func:`_scan_features`).
-:func:`feature_arrays` gives the features as those arrays (what the EKF fuses) and the returns'
-points, :func:`extract_features` as frozen feature values.
+:func:`_corners`, over those; :func:`scan_features` runs steps 1-5, a kernel that other
+kernels call too (the EKF's, :meth:`navstack.localization.BeltEkf.fuse_laser_scan`).
+:func:`feature_arrays` gives the features as its arrays, :func:`extract_features` as frozen
+feature values.
 """
 
 from __future__ import annotations
@@ -76,7 +77,7 @@ from numba import njit
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
 from navstack.geometry import FloatArray, kernel_array
-from navstack.sensing.laser import LaserMount, LaserScan, hit_point_r
+from navstack.sensing.laser import LaserMount, LaserScan, returns_r
 
 
 @dataclass(frozen=True)
@@ -169,7 +170,10 @@ class FeatureArrays(NamedTuple):
     corner_points_r: FloatArray     # (C, 2) m
     corner_covs: FloatArray         # (C, 2, 2) m^2
     corner_angles_rad: FloatArray   # (C,)
-    points_r: FloatArray            # (n, 2) m, the scan's returns (step 1), in scan order
+
+
+# the parameters of scan_features, from kernel_parameters(config)
+KernelParameters = tuple[int, float, float, float, int, float, float, float, float, float, float]
 
 
 @njit(cache=True)
@@ -493,29 +497,24 @@ def _corners(lines: FloatArray, covs: FloatArray, segments: FloatArray, spacing:
 
 
 @njit(cache=True)
-def _scan_features(ranges_m: FloatArray, directions_r: FloatArray, mount_x_m: float,
-                   mount_y_m: float, increment_rad: float, bridged: int, lam_rad: float,
-                   margin_m: float, threshold_m: float, min_points: int, range_noise_m: float,
-                   min_length_m: float, corner_max_gap_m: float, corner_gap_spacings: float,
-                   corner_min_angle_rad: float, corner_max_angle_rad: float) -> tuple[
-                       FloatArray, FloatArray, FloatArray, FloatArray, IntArray, IntArray,
-                       FloatArray, FloatArray, FloatArray, FloatArray]:
-    """The points of one scan's returns (step 1, from its ranges (n_beams,), NaN where there
-    is none, and the beams' directions (n_beams, 2) in R), their lines (:func:`_scan_lines`)
-    and corners (:func:`_corners`), as the fields of :class:`FeatureArrays`."""
-    beams = np.flatnonzero(np.isfinite(ranges_m))
-    ranges, points = ranges_m[beams], np.empty((len(beams), 2))
-    for i in range(len(beams)):
-        points[i, 0], points[i, 1] = hit_point_r(ranges[i], directions_r[beams[i], 0],
-                                                 directions_r[beams[i], 1], mount_x_m, mount_y_m)
+def scan_features(ranges_m: FloatArray, directions_r: FloatArray, mount_x_m: float,
+                  mount_y_m: float, increment_rad: float, parameters: KernelParameters
+                  ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, IntArray, IntArray,
+                             FloatArray, FloatArray, FloatArray]:
+    """The features of one scan (steps 1-5) as the fields of :class:`FeatureArrays`, from its
+    ranges (n_beams,) (NaN: no return), the beams' directions (n_beams, 2) in R, the mount's
+    position, the angle between beams and the config's :func:`kernel_parameters`."""
+    (bridged, lam_rad, margin_m, threshold_m, min_points, range_noise_m, min_length_m,
+     corner_max_gap_m, corner_gap_spacings, corner_min_angle_rad, corner_max_angle_rad,
+     ) = parameters
+    beams, points = returns_r(ranges_m, directions_r, mount_x_m, mount_y_m)
     lines, covs, segments, spacing, n_points = _scan_lines(
-        beams, ranges, points, mount_x_m, mount_y_m, increment_rad, bridged, lam_rad, margin_m,
-        threshold_m, min_points, range_noise_m, min_length_m)
+        beams, ranges_m[beams], points, mount_x_m, mount_y_m, increment_rad, bridged, lam_rad,
+        margin_m, threshold_m, min_points, range_noise_m, min_length_m)
     pairs, corner_points, corner_covs, angles = _corners(
         lines, covs, segments, spacing, corner_max_gap_m, corner_gap_spacings,
         corner_min_angle_rad, corner_max_angle_rad)
-    return (lines, covs, segments, spacing, n_points, pairs, corner_points, corner_covs, angles,
-            points)
+    return lines, covs, segments, spacing, n_points, pairs, corner_points, corner_covs, angles
 
 
 def _breakpoint_parameters(config: FeatureConfig) -> tuple[int, float, float]:
@@ -607,13 +606,18 @@ def find_corners(lines: tuple[LineFeature, ...] | list[LineFeature],
     return _corner_features(*_corners(*arrays, *_corner_parameters(config)))
 
 
+def kernel_parameters(config: FeatureConfig) -> KernelParameters:
+    """The parameters of :func:`scan_features` from the config."""
+    return (*_breakpoint_parameters(config), config.split_distance_m, config.min_points,
+            config.range_noise_m, config.min_length_m, *_corner_parameters(config))
+
+
 def feature_arrays(scan: LaserScan, mount: LaserMount,
                    config: FeatureConfig = FeatureConfig()) -> FeatureArrays:
     """Lines and corners of one scan from the scanner on ``mount``, in R, as arrays."""
-    return FeatureArrays(*_scan_features(
-        scan.ranges_m, scan.directions_r(mount), mount.x_m, mount.y_m, scan.angle_increment_rad,
-        *_breakpoint_parameters(config), config.split_distance_m, config.min_points,
-        config.range_noise_m, config.min_length_m, *_corner_parameters(config)))
+    return FeatureArrays(*scan_features(scan.ranges_m, scan.directions_r(mount), mount.x_m,
+                                        mount.y_m, scan.angle_increment_rad,
+                                        kernel_parameters(config)))
 
 
 def extract_features(scan: LaserScan, mount: LaserMount,
@@ -621,4 +625,4 @@ def extract_features(scan: LaserScan, mount: LaserMount,
     """Lines and corners of one scan, in R (:func:`feature_arrays` as feature values)."""
     found = feature_arrays(scan, mount, config)
     return ScanFeatures(scan.stamp_s, scan.scanner,
-                        _line_features(*found[:5]), _corner_features(*found[5:9]))
+                        _line_features(*found[:5]), _corner_features(*found[5:]))

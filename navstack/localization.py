@@ -31,20 +31,26 @@ Updates, each feature on its own, nearest neighbour with a Mahalanobis gate d^2 
 Static features have d/dp_b = 0; car features (Eq. 5) move with the belt, dc_W/dp_b = u_b (the
 belt's direction of travel), so a car seen by the laser corrects pose and p_b together.
 
+A scan's features are fused in order: each line, then each corner neither of whose two lines
+was used (a corner adds information only there); a laser scan's are extracted
+(:mod:`navstack.features`) and fused in one kernel call.
+
 The matched feature's innovation nu updates the state with the standard gain and the covariance
 in Joseph form::
 
     S = H P H^T + R,   K = P H^T S^-1,   x += K nu,   P = (I - K H) P (I - K H)^T + K R K^T
 
 The mapped features are tables of floats (the static ones, then the nearby cars' at p_b = 0,
-rebuilt when the nearby cars change). Compiled kernels do the arithmetic: each update searches
-every mapped feature for the smallest d^2 (a tie goes to the first row), then updates x and P
-with explicit 2x2 and 4x4 products; the prediction and the NEES are kernels too.
+rebuilt when the nearest car changes, which ends a scan's kernel call and resumes it on the new
+tables). Compiled kernels do the arithmetic: each update searches every mapped feature for the
+smallest d^2 (a tie goes to the first row), then updates x and P with explicit 2x2 and 4x4
+products; the prediction and the NEES are kernels too.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +58,7 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
+from navstack.features import FeatureConfig, KernelParameters, kernel_parameters, scan_features
 from navstack.geometry import (
     FloatArray,
     Pose2D,
@@ -61,6 +68,7 @@ from navstack.geometry import (
     wrap_scalar_compiled,
 )
 from navstack.map import StaticMap
+from navstack.sensing.laser import LaserMount, LaserScan
 
 DOF = 4
 # a state, or a row of H: the search loops pass these, nu and H as tuples (values to numba;
@@ -323,20 +331,22 @@ def _nearest_car(x: FloatArray, car_line: tuple[float, float, float, float], ux:
 
 
 @njit(cache=True)
-def _fuse_scan(x: FloatArray, P: FloatArray, lines: FloatArray, corners: FloatArray,
-               measured_lines: FloatArray, line_covs: FloatArray, line_ends_r: FloatArray,
-               corner_lines: np.ndarray, corner_points_r: FloatArray, corner_covs: FloatArray,
-               used_lines: np.ndarray, first: int, ux: float, uy: float, gate_chi2: float,
-               margin_m: float, car_line: tuple[float, float, float, float], has_cars: bool,
-               nearest_car: int) -> tuple[int, int]:
+def _fuse_features(measured_lines: FloatArray, line_covs: FloatArray, line_ends_r: FloatArray,
+                   corner_lines: np.ndarray, corner_points_r: FloatArray,
+                   corner_covs: FloatArray, used_lines: np.ndarray, x: FloatArray, P: FloatArray,
+                   lines: FloatArray, corners: FloatArray, first: int, ux: float, uy: float,
+                   gate_chi2: float, margin_m: float,
+                   car_line: tuple[float, float, float, float], has_cars: bool,
+                   nearest_car: int) -> tuple[int, int, int]:
     """Fuse a scan's features from feature ``first`` on, in order (the lines, then the corners):
     :func:`_line_update` for each line (used_lines[k] set if it matched), then
     :func:`_corner_update` for each corner neither of whose lines (corner_lines (C, 2)) was
     used. With cars, it stops after an update that moves the nearest car (:func:`_nearest_car`)
     away from ``nearest_car``: the tables no longer hold the nearby cars. Returns (the next
-    feature, the number of features fused)."""
+    feature, the number of features, the number fused)."""
     count, fused = len(measured_lines), 0
-    for k in range(first, count + len(corner_points_r)):
+    total = count + len(corner_points_r)
+    for k in range(first, total):
         if k < count:
             row, _ = _line_update(x, P, lines, measured_lines[k, 0], measured_lines[k, 1],
                                   line_covs[k], line_ends_r[k], ux, uy, gate_chi2, margin_m)
@@ -349,8 +359,24 @@ def _fuse_scan(x: FloatArray, P: FloatArray, lines: FloatArray, corners: FloatAr
         if row >= 0:
             fused += 1
             if has_cars and _nearest_car(x, car_line, ux, uy) != nearest_car:
-                return k + 1, fused
-    return count + len(corner_points_r), fused
+                return k + 1, total, fused
+    return total, total, fused
+
+
+@njit(cache=True)
+def _fuse_scan(ranges_m: FloatArray, directions_r: FloatArray, mount_x_m: float,
+               mount_y_m: float, increment_rad: float, feature_parameters: KernelParameters,
+               used_lines: np.ndarray, x: FloatArray, P: FloatArray, lines: FloatArray,
+               corners: FloatArray, first: int, ux: float, uy: float, gate_chi2: float,
+               margin_m: float, car_line: tuple[float, float, float, float], has_cars: bool,
+               nearest_car: int) -> tuple[int, int, int]:
+    """:func:`_fuse_features` of the features of a laser scan
+    (:func:`navstack.features.scan_features`; extracted again if the fusion resumes)."""
+    found = scan_features(ranges_m, directions_r, mount_x_m, mount_y_m, increment_rad,
+                          feature_parameters)
+    return _fuse_features(found[0], found[1], found[2], found[5], found[6], found[7], used_lines,
+                          x, P, lines, corners, first, ux, uy, gate_chi2, margin_m, car_line,
+                          has_cars, nearest_car)
 
 
 @njit(cache=True)
@@ -519,26 +545,40 @@ class BeltEkf:
             return None
         return Association("corner", bool(corners[row, _CORNER_MOVING]), d2)
 
-    def fuse_scan(self, lines: FloatArray, line_covs: FloatArray, line_ends_r: FloatArray,
-                  corner_lines: np.ndarray, corner_points_r: FloatArray,
-                  corner_covs: FloatArray) -> int:
+    def fuse_features(self, lines: FloatArray, line_covs: FloatArray, line_ends_r: FloatArray,
+                      corner_lines: np.ndarray, corner_points_r: FloatArray,
+                      corner_covs: FloatArray) -> int:
         """Fuse the features of one scan measured in R, in order, and return how many matched:
         each line (alpha, rho) (L, 2) with its covariance (L, 2, 2) and endpoints (L, 2, 2), as
         :meth:`update_line`; then each corner (C, 2) with its covariance (C, 2, 2), as
         :meth:`update_corner`, unless one of its two lines (indices (C, 2) into the lines) was
         used: a corner adds information only where neither of its lines did."""
+        return self._fuse(_fuse_features, (
+            lines, line_covs, line_ends_r, corner_lines, corner_points_r, corner_covs,
+            np.zeros(len(lines), dtype=np.bool_)))
+
+    def fuse_laser_scan(self, scan: LaserScan, mount: LaserMount,
+                        features: FeatureConfig) -> int:
+        """:meth:`fuse_features` of the lines and corners of a laser scan from the scanner on
+        ``mount`` (:func:`navstack.features.feature_arrays`), extracted in the same kernel."""
+        return self._fuse(_fuse_scan, (
+            scan.ranges_m, scan.directions_r(mount), mount.x_m, mount.y_m,
+            scan.angle_increment_rad, kernel_parameters(features),
+            np.zeros(scan.n_beams, dtype=np.bool_)))       # more than the lines there can be
+
+    def _fuse(self, kernel: Callable[..., tuple[int, int, int]], measured: tuple) -> int:
+        """Run a fusion kernel (:func:`_fuse_features` or :func:`_fuse_scan`) on the measured
+        features until it has fused them all, with the tables of the cars near the robot."""
         ux, uy = self._belt_direction
         gate, margin = self.config.gate_chi2, self.config.overlap_margin_m
         has_cars = self._car_line is not None
         car_line = self._car_line if has_cars else (0.0, 0.0, 0.0, 1.0)
-        used_lines = np.zeros(len(lines), dtype=np.bool_)
-        total, first, fused = len(lines) + len(corner_points_r), 0, 0
-        while first < total:       # the nearest car changed: on with the new tables
-            line_table, corner_table = self._tables()
-            first, more = _fuse_scan(
-                self._x, self._P, line_table, corner_table, lines, line_covs, line_ends_r,
-                corner_lines, corner_points_r, corner_covs, used_lines, first, ux, uy, gate,
-                margin, car_line, has_cars, self._tables_cache[0] if has_cars else 0)
+        first, total, fused = 0, 1, 0
+        while first < total:       # or the nearest car changed: on with the new tables
+            lines, corners = self._tables()
+            first, total, more = kernel(*measured, self._x, self._P, lines, corners, first, ux,
+                                        uy, gate, margin, car_line, has_cars,
+                                        self._tables_cache[0] if has_cars else 0)
             fused += more
         return fused
 

@@ -20,7 +20,7 @@ import numpy as np
 from hrc.experiments.environment import Environment
 from hrc.world.laser import LaserScannerSim
 from hrc.world.physics import MovingFloorWorld
-from navstack.features import FeatureConfig, feature_arrays
+from navstack.features import FeatureConfig
 from navstack.geometry import Pose2D, Twist2D
 from navstack.kinematics import TwistFromWheels, WheelStates
 from navstack.localization import BeltEkf, EkfConfig, normalised_errors_squared
@@ -126,11 +126,9 @@ class EkfLocalizer:
         points_r = []
         for scan in self.laser.scan_all(true_pose_w, t_s, obstacles,
                                         self.environment.obstacle_circles_w()):
-            found = feature_arrays(scan, self.laser.mounts[scan.scanner], self.features)
-            points_r.append(found.points_r)
-            used += self.ekf.fuse_scan(found.lines, found.line_covs, found.endpoints_r,
-                                       found.corner_lines, found.corner_points_r,
-                                       found.corner_covs)
+            mount = self.laser.mounts[scan.scanner]
+            used += self.ekf.fuse_laser_scan(scan, mount, self.features)
+            points_r.append(scan.returns_r(mount))
         self._scan_points_w = self.ekf.pose_w.transform(np.concatenate(points_r))
         self._log["scan_t_s"].append(t_s)
         self._log["scan_features_used"].append(used)

@@ -13,7 +13,8 @@ the range ``r_i``; the point it hit is::
                                                  = r_i R(yaw_k) (cos phi_i, sin phi_i) + (x_k, y_k)
 
 (the beams' directions in S and in R are the same for every sweep: each is computed once;
-:func:`hit_point_r` is the second equation, for compiled kernels too).
+:func:`hit_point_r` is the second equation, and :func:`returns_r` the points of the beams
+with a return, for compiled kernels too).
 
 A range is NaN when the beam returned nothing: beyond ``range_max_m``, or a dropout.
 With the default mounts (front-left corner looking +45 deg, back-right corner looking -135 deg)
@@ -79,6 +80,25 @@ def _hit_points_r(ranges_m: FloatArray, directions_r: FloatArray, mount_x_m: flo
     return points
 
 
+@njit(cache=True)
+def returns_r(ranges_m: FloatArray, directions_r: FloatArray, mount_x_m: float,
+              mount_y_m: float) -> tuple[np.ndarray, FloatArray]:
+    """The beams with a return (ascending indices) and their hit points (n, 2) in R."""
+    beams = np.flatnonzero(np.isfinite(ranges_m))
+    points = np.empty((len(beams), 2))
+    for i in range(len(beams)):
+        points[i, 0], points[i, 1] = hit_point_r(ranges_m[beams[i]], directions_r[beams[i], 0],
+                                                 directions_r[beams[i], 1], mount_x_m, mount_y_m)
+    return beams, points
+
+
+@njit(cache=True)
+def _return_points_r(ranges_m: FloatArray, directions_r: FloatArray, mount_x_m: float,
+                     mount_y_m: float) -> FloatArray:
+    """The hit points of :func:`returns_r`."""
+    return returns_r(ranges_m, directions_r, mount_x_m, mount_y_m)[1]
+
+
 @dataclass(frozen=True)
 class LaserMount:
     """Pose of a scanner frame S in R: position in m, yaw of the central beam in rad."""
@@ -126,6 +146,10 @@ class LaserScan:
     def points_r(self, mount: LaserMount) -> FloatArray:
         """Hit points (n_beams, 2) in R, m; NaN rows for beams without a return."""
         return _hit_points_r(self.ranges_m, self.directions_r(mount), mount.x_m, mount.y_m)
+
+    def returns_r(self, mount: LaserMount) -> FloatArray:
+        """The hit points (n, 2) in R, m, of the beams with a return, in scan order."""
+        return _return_points_r(self.ranges_m, self.directions_r(mount), mount.x_m, mount.y_m)
 
 
 @dataclass(frozen=True)

@@ -6,9 +6,12 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from hrc.world.laser import LaserScannerSim
+from navstack.features import FeatureConfig, feature_arrays
 from navstack.geometry import Pose2D, Twist2D, rotate, wrap_angle
 from navstack.localization import BeltEkf, EkfConfig, canonical_line, lines_of_segments
 from navstack.map import CarLine, FeatureSet, Segment, StaticMap
+from navstack.sensing.laser import LaserConfig
 from navstack.surface import Belt, SpeedSchedule
 
 ROOM = FeatureSet(
@@ -243,7 +246,7 @@ def test_prediction_is_eq3_with_its_jacobian():
 def _scan_of_features(truth, rng):
     """Lines (the room's, the nearest car's and one that matches nothing), their covariances
     and endpoints, and corners on them (one on two lines that matched nothing, one that
-    matches nothing) as :meth:`BeltEkf.fuse_scan` takes them."""
+    matches nothing) as :meth:`BeltEkf.fuse_features` takes them."""
     segments = [*ROOM.segments, *CARS.car_features_w(0, 0.0).segments]
     measured = [_line_measurement(segment, truth, rng, np.array([0.005, 0.01]))
                 for segment in segments]
@@ -272,7 +275,7 @@ def test_fusing_a_scan_is_its_line_updates_then_the_corners_of_unused_lines():
     assert fused._nearest_car() == 1 and one_by_one._nearest_car() == 0
     assert used_lines[:-1] == [True] * (len(measured) - 1) and not used_lines[-1]
     assert used_corners == [False, True, False, False]  # corner 0 and 2: a line was used
-    used = fused.fuse_scan(np.array([line[:2] for line in measured]),
+    used = fused.fuse_features(np.array([line[:2] for line in measured]),
                            np.array([line[2] for line in measured]),
                            np.array([line[3] for line in measured]), corner_lines,
                            np.array([corner[0] for corner in corners]),
@@ -280,3 +283,22 @@ def test_fusing_a_scan_is_its_line_updates_then_the_corners_of_unused_lines():
     assert used == sum(used_lines) + sum(used_corners)
     np.testing.assert_array_equal(fused.x, one_by_one.x)
     np.testing.assert_array_equal(fused.P, one_by_one.P)
+
+
+def test_fusing_a_laser_scan_is_fusing_its_feature_arrays():
+    sim = LaserScannerSim(LaserConfig(), np.random.default_rng(2))
+    static_map, config = StaticMap(ROOM, BELT, CARS), FeatureConfig()
+    truth = Pose2D(-3.0, -2.0, 0.1)
+    scene = np.array([seg.points for seg in (*ROOM.segments,
+                                             *CARS.car_features_w(0, 0.0).segments)])
+    for scan in sim.scan_all(truth, 0.0, scene):
+        mount = sim.mounts[scan.scanner]
+        by_scan, by_arrays = (BeltEkf(static_map, Pose2D(-2.98, -2.01, 0.11), 0.0, EkfConfig())
+                              for _ in range(2))
+        found = feature_arrays(scan, mount, config)
+        used = by_scan.fuse_laser_scan(scan, mount, config)
+        assert used > 0 and used == by_arrays.fuse_features(
+            found.lines, found.line_covs, found.endpoints_r, found.corner_lines,
+            found.corner_points_r, found.corner_covs)
+        np.testing.assert_array_equal(by_scan.x, by_arrays.x)
+        np.testing.assert_array_equal(by_scan.P, by_arrays.P)
