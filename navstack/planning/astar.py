@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
@@ -47,27 +48,29 @@ class GridPlan:
 
 
 def octile(a: tuple[int, int], b: tuple[int, int], cell_m: float) -> float:
-    di, dj = abs(a[0] - b[0]), abs(a[1] - b[1])
-    return cell_m * (max(di, dj) + (SQRT2 - 1.0) * min(di, dj))
+    return _octile(a[0] - b[0], a[1] - b[1], cell_m)
 
 
-def penalties(costmap: Costmap, weight: float) -> tuple[list[float], int]:
-    """The factor 1 + w cost(v) of every cell, row-major on the grid padded by one cell on
-    each side; ``math.inf`` marks lethal cells and the padding (off the map), which are never
-    entered. Returns it with the padded row length."""
-    lethal = np.pad(costmap.cost >= LETHAL, 1, constant_values=True)
-    factor = np.pad(1.0 + weight * costmap.cost, 1, constant_values=math.inf)
-    return np.where(lethal, math.inf, factor).ravel().tolist(), lethal.shape[1]
+@njit(cache=True)
+def penalties(cost: FloatArray, weight: float) -> FloatArray:
+    """The factor 1 + w cost(v) of every cell, on the grid padded by one cell on each side;
+    inf marks lethal cells and the padding (off the map), which are never entered."""
+    rows, cols = cost.shape
+    factor = np.full((rows + 2, cols + 2), math.inf)
+    for i in range(rows):
+        for j in range(cols):
+            if not cost[i, j] >= LETHAL:
+                factor[i + 1, j + 1] = 1.0 + weight * cost[i, j]
+    return factor
 
 
 def plan_cells(costmap: Costmap, start: tuple[int, int], goal: tuple[int, int],
                config: AStarConfig) -> GridPlan:
     """Cheapest 8-connected path of cells from start to goal; typed errors when there is none.
 
-    The search runs on flat indices k = (i + 1) w + (j + 1) of the padded grid of
-    :func:`penalties` (plain Python floats and ints: it expands every cell it reaches, so
-    per-cell numpy calls would dominate). The indices order as the (row, column) cells do, so
-    the heap breaks ties as it would on cells."""
+    The search (:func:`_search`, compiled) runs on flat indices k = (i + 1) w + (j + 1) of the
+    padded grid of :func:`penalties`. The indices order as the (row, column) cells do, so the
+    heap breaks ties as it would on cells."""
     for cell, error in ((start, "start"), (goal, "goal")):
         if not costmap.contains(cell):
             raise OutsideMap(f"{error} cell {cell} is outside the {costmap.shape} costmap")
@@ -75,53 +78,72 @@ def plan_cells(costmap: Costmap, start: tuple[int, int], goal: tuple[int, int],
         raise StartOccupied(f"start cell {start} is inside an obstacle or its inflation")
     if costmap.lethal(goal):
         raise GoalOccupied(f"goal cell {goal} is inside an obstacle or its inflation")
-    cell_m = costmap.config.resolution_m
-    factor, width = penalties(costmap, config.cost_weight)
-    moves = [(di * width + dj, di, dj, di != 0 and dj != 0, di * width,
-              cell_m * (SQRT2 if di != 0 and dj != 0 else 1.0)) for di, dj in NEIGHBOURS]
-    gi, gj = goal[0] + 1, goal[1] + 1
-    target = gi * width + gj
-    diagonal_factor = SQRT2 - 1.0
-    inf = math.inf
+    factor = penalties(np.ascontiguousarray(costmap.cost, dtype=float), config.cost_weight)
+    width = factor.shape[1]
     source = (start[0] + 1) * width + start[1] + 1
-    g = [inf] * len(factor)
+    target = (goal[0] + 1) * width + goal[1] + 1
+    path, cost_m, expansions = _search(factor, source, target, costmap.config.resolution_m)
+    if not len(path):
+        raise NoValidPathCouldBeFound(f"no free path from cell {start} to cell {goal}")
+    cells = tuple((k // width - 1, k % width - 1) for k in path.tolist())
+    return GridPlan(cells, cost_m, expansions)
+
+
+@njit(cache=True)
+def _search(factor: FloatArray, source: int, target: int,
+            cell_m: float) -> tuple[np.ndarray, float, int]:
+    """A* from flat index ``source`` to ``target`` of the padded grid ``factor``: (the flat
+    indices from source to target, the path's cost, the expansions); no indices if there
+    is no path. Frontier entries (f, g, k) are distinct (a cell is pushed again only with a
+    smaller g), so they pop in one order, whatever the heap's layout."""
+    width = factor.shape[1]
+    flat = factor.ravel()
+    g = np.full(flat.size, math.inf)
     g[source] = 0.0
-    parent = [-1] * len(factor)
-    closed = bytearray(len(factor))
+    parent = np.full(flat.size, -1, dtype=np.int64)
+    closed = np.zeros(flat.size, dtype=np.bool_)
+    gi, gj = target // width, target % width
     expansions = 0
-    frontier = [(octile(start, goal, cell_m), 0.0, source)]
-    push, pop = heapq.heappush, heapq.heappop
+    frontier = [(_octile(source // width - gi, source % width - gj, cell_m), 0.0, source)]
     while frontier:
-        _, g_u, u = pop(frontier)
+        _, g_u, u = heapq.heappop(frontier)
         if closed[u]:
             continue
         if u == target:
-            return GridPlan(_walk_back(parent, target, width), g_u, expansions)
-        closed[u] = 1
+            return _walk_back(parent, target), g_u, expansions
+        closed[u] = True
         expansions += 1
-        ui, uj = divmod(u, width)
-        for offset, di, dj, diagonal, row_step, length in moves:
-            v = u + offset
-            f_v = factor[v]
-            if f_v == inf:
+        ui, uj = u // width, u % width
+        for di, dj in NEIGHBOURS:
+            v = u + di * width + dj
+            f_v = flat[v]
+            if f_v == math.inf:
                 continue
-            if diagonal and (factor[u + row_step] == inf or factor[u + dj] == inf):
+            diagonal = di != 0 and dj != 0
+            if diagonal and (flat[u + di * width] == math.inf or flat[u + dj] == math.inf):
                 continue             # a diagonal step may not cut a lethal corner
-            g_v = g_u + length * f_v
+            g_v = g_u + cell_m * (SQRT2 if diagonal else 1.0) * f_v
             if g_v < g[v]:
                 g[v], parent[v] = g_v, u
-                hi, hj = abs(ui + di - gi), abs(uj + dj - gj)
-                h = cell_m * (max(hi, hj) + diagonal_factor * min(hi, hj))
-                push(frontier, (g_v + h, g_v, v))
-    raise NoValidPathCouldBeFound(f"no free path from cell {start} to cell {goal}")
+                heapq.heappush(frontier, (g_v + _octile(ui + di - gi, uj + dj - gj, cell_m),
+                                          g_v, v))
+    return np.empty(0, dtype=np.int64), math.inf, expansions
 
 
-def _walk_back(parent: list[int], goal: int, width: int) -> tuple[tuple[int, int], ...]:
-    """The cells from the start (parent -1) to the goal, flat padded indices back to cells."""
+@njit(cache=True)
+def _octile(di: int, dj: int, cell_m: float) -> float:
+    """:func:`octile` of a cell offset (di, dj)."""
+    di, dj = abs(di), abs(dj)
+    return cell_m * (max(di, dj) + (SQRT2 - 1.0) * min(di, dj))
+
+
+@njit(cache=True)
+def _walk_back(parent: np.ndarray, goal: int) -> np.ndarray:
+    """The flat indices from the start (parent -1) to the goal."""
     path = [goal]
     while parent[path[-1]] >= 0:
         path.append(parent[path[-1]])
-    return tuple((k // width - 1, k % width - 1) for k in reversed(path))
+    return np.array(path[::-1])
 
 
 class AStarPlanner:

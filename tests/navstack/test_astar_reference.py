@@ -1,4 +1,4 @@
-"""The flat-index A* of navstack.planning.astar against the cell-tuple A* it replaced.
+"""The compiled flat-index A* of navstack.planning.astar against the cell-tuple A* it replaced.
 
 The reference below is the former implementation (generator of successors, costs read from the
 numpy grid cell by cell). Both must return the same cells, the same cost to the last bit and
