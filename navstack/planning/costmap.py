@@ -150,12 +150,12 @@ class Costmap:
         (corners (K, 2) in R) at a heading."""
         c = self.config
         if footprint_r is None:
-            distance = distance_cells(~self.occupied) * c.resolution_m
+            distance = distance_cells(~self.occupied, c.resolution_m)
             lethal = distance <= c.inscribed_radius_m
             self.clearance = distance - c.inscribed_radius_m
         else:
             lethal = footprint_dilation(self.occupied, footprint_r, heading_rad, c.resolution_m)
-            self.clearance = distance_cells(~lethal) * c.resolution_m
+            self.clearance = distance_cells(~lethal, c.resolution_m)
         if lethal.any():
             self._finite_clearance = self.clearance        # distances to a cell: finite
         else:
@@ -307,24 +307,27 @@ def _clearance_at(grid: FloatArray, points: FloatArray, x0: float, y0: float,
     return out
 
 
-def distance_cells(free: np.ndarray) -> FloatArray:
-    """For every cell, the Euclidean distance (in cells) to the nearest False cell, 0 on those
-    and inf everywhere when there is none. Exact: the root of the integer d^2 = di^2 + dj^2,
-    the floats of ``scipy.ndimage.distance_transform_edt``."""
+def distance_cells(free: np.ndarray, cell_m: float = 1.0) -> FloatArray:
+    """For every cell, the Euclidean distance (in cells, times ``cell_m``) to the nearest False
+    cell, 0 on those and inf everywhere when there is none. Exact: the root of the integer
+    d^2 = di^2 + dj^2 (times ``cell_m``), the floats of ``scipy.ndimage.distance_transform_edt``
+    (and of multiplying them by ``cell_m``)."""
     free = np.ascontiguousarray(free, dtype=bool)
     if free.all():
         return np.full(free.shape, math.inf)
-    return _distance_cells(free)
+    return _distance_cells(free, cell_m)
 
 
 @njit(cache=True)
-def _distance_cells(free: np.ndarray) -> FloatArray:
+def _distance_cells(free: np.ndarray, cell_m: float) -> FloatArray:
     """Felzenszwalb & Huttenlocher, "Distance transforms of sampled functions" (2012), in
     integers. 1: g(i, j), the distance along column j to the nearest False cell (rows + cols,
     farther than any cell, where the column has none). 2: along each row the distance is the
     lower envelope of the parabolas f_k(j) = (j - k)^2 + g(i, k)^2; parabola q meets the
     envelope's last one, r, at z = num / den, num = f_q + q^2 - f_r - r^2, den = 2 (q - r) > 0,
-    and intersections are compared by cross-multiplying (no division, no rounding)."""
+    and intersections are compared by cross-multiplying (no division, no rounding). Of a run
+    of False cells along the row only its ends are parabolas: to a cell outside the run an
+    end is nearer than the cells within, and the cells within are at distance 0."""
     rows, cols = free.shape
     g = np.empty((rows, cols), dtype=np.int64)
     for j in range(cols):
@@ -336,18 +339,23 @@ def _distance_cells(free: np.ndarray) -> FloatArray:
         for j in range(cols):
             g[i, j] = min(g[i, j], g[i + 1, j] + 1)
     distance = np.empty((rows, cols))
-    f = np.empty(cols, dtype=np.int64)        # g(i, k)^2 along the row
+    at = np.empty(cols, dtype=np.int64)       # the parabolas' columns k along the row
+    f = np.empty(cols, dtype=np.int64)        # and their g(i, k)^2
     v = np.empty(cols, dtype=np.int64)        # the envelope's parabolas, left to right
     zn = np.empty(cols, dtype=np.int64)       # where each begins: zn[k] / zd[k]
     zd = np.empty(cols, dtype=np.int64)
     for i in range(rows):
+        n = 0
         for k in range(cols):
-            f[k] = g[i, k] * g[i, k]
+            if g[i, k] or k == 0 or k == cols - 1 or g[i, k - 1] or g[i, k + 1]:
+                at[n], f[n] = k, g[i, k] * g[i, k]
+                n += 1
         k, v[0] = 0, 0
-        for q in range(1, cols):
+        for q in range(1, n):
             while True:                       # drop the parabolas that q hides
                 r = v[k]
-                num, den = f[q] + q * q - f[r] - r * r, 2 * (q - r)
+                num = f[q] + at[q] * at[q] - f[r] - at[r] * at[r]
+                den = 2 * (at[q] - at[r])
                 if k == 0 or num * zd[k] > zn[k] * den:
                     break
                 k -= 1
@@ -355,10 +363,13 @@ def _distance_cells(free: np.ndarray) -> FloatArray:
             v[k], zn[k], zd[k] = q, num, den
         last, k = k, 0
         for j in range(cols):
+            if not g[i, j]:
+                distance[i, j] = 0.0
+                continue
             while k < last and zn[k + 1] < j * zd[k + 1]:
                 k += 1
             r = v[k]
-            distance[i, j] = math.sqrt((j - r) * (j - r) + f[r])
+            distance[i, j] = math.sqrt((j - at[r]) * (j - at[r]) + f[r]) * cell_m
     return distance
 
 

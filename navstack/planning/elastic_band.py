@@ -146,19 +146,29 @@ class ElasticBand:
         robot, goal = _point(robot_xy_m, "robot_xy_m"), _point(goal_xy_m, "goal_xy_m")
         if len(self._bubbles) < 2:
             self._bubbles = np.array([robot, goal])
+        forces = (cfg.contraction_gain, cfg.repulsion_gain, cfg.influence_distance_m,
+                  cfg.gradient_step_m, cfg.min_bubble_m, cfg.max_bubble_m, cfg.step_fraction,
+                  cfg.overlap)
         bubbles = pin_ends(self._bubbles, robot, goal)
+        probes = _probe_points(bubbles, cfg.gradient_step_m)
         for _ in range(cfg.iterations):
-            rho = self._probe(bubbles, clearance)
-            filled, _ = self._insert(bubbles, rho[0], clearance)
-            if len(filled) > len(bubbles):
-                bubbles, rho = filled, self._probe(filled, clearance)
-            bubbles = _move(bubbles, rho, cfg.contraction_gain, cfg.repulsion_gain,
-                            cfg.influence_distance_m, cfg.gradient_step_m, cfg.min_bubble_m,
-                            cfg.max_bubble_m, cfg.step_fraction)
-        bubbles, rho_b = self._insert(bubbles, _field(clearance, bubbles), clearance)
-        keep = _kept(bubbles, rho_b, cfg.overlap, cfg.max_bubble_m)
+            rho = _field(clearance, probes).reshape(5, -1)
+            probes = _moved_probes(bubbles, rho, True, *forces)
+            if not len(probes):        # a gap to fill first: fill it, probe again, then move
+                bubbles, _ = self._insert(bubbles, rho[0], clearance)
+                probes = _moved_probes(bubbles, self._probe(bubbles, clearance), False, *forces)
+            bubbles = probes[:len(bubbles)]
+        rho_b = _field(clearance, bubbles)
+        arrived = math.dist(goal, robot) <= cfg.goal_tolerance_m
+        speeds = (cfg.overlap, cfg.min_bubble_m, cfg.max_bubble_m, cfg.max_speed_m_s,
+                  cfg.max_accel_m_s2, cfg.slowdown_clearance_m)
+        settled = _settled(bubbles, rho_b, True, arrived, *speeds)
+        if not len(settled[0]):        # a gap to fill first
+            bubbles, rho_b = self._insert(bubbles, rho_b, clearance)
+            settled = _settled(bubbles, rho_b, False, arrived, *speeds)
+        keep, vx, vy, length_m, feasible = settled
         self._bubbles, self._clearance = bubbles[keep], rho_b[keep]
-        return self._command(robot, goal)
+        return BandCommand((vx, vy), length_m, float(self._clearance.min()), feasible, arrived)
 
     def carry(self, displacement_m: ArrayLike) -> None:
         """Move the bubbles by (N, 2) displacements before the next update: the part of the
@@ -199,14 +209,6 @@ class ElasticBand:
             rho = np.insert(rho, at + 1, _field(clearance, mid))
         return bubbles, rho
 
-    def _command(self, robot: FloatArray, goal: FloatArray) -> BandCommand:
-        cfg = self.config
-        arrived = math.dist(goal, robot) <= cfg.goal_tolerance_m
-        vx, vy, length_m, feasible = _velocity(
-            self._bubbles, self._clearance, arrived, cfg.overlap, cfg.min_bubble_m,
-            cfg.max_bubble_m, cfg.max_speed_m_s, cfg.max_accel_m_s2, cfg.slowdown_clearance_m)
-        return BandCommand((vx, vy), length_m, float(self._clearance.min()), feasible, arrived)
-
 
 def _point(xy: ArrayLike, name: str) -> FloatArray:
     p = np.asarray(xy, dtype=float).reshape(-1)
@@ -220,7 +222,7 @@ def _field(clearance: ClearanceField, points: FloatArray) -> FloatArray:
     rho = np.asarray(clearance(points), dtype=float).reshape(-1)
     if rho.shape != (len(points),):
         raise ValueError(f"clearance field: expected {len(points)} values, got {rho.shape}")
-    return np.where(np.isnan(rho), 0.0, rho)
+    return _nan_as_blocked(rho)
 
 
 # ---------------------------------------------------------------------- kernels
@@ -252,14 +254,51 @@ def closest_segment(polyline: FloatArray, point: FloatArray) -> int:
 
 @njit(cache=True)
 def _probe_points(bubbles: FloatArray, h: float) -> FloatArray:
-    """(5 N, 2): the bubbles, then b + h e_x, b - h e_x, b + h e_y, b - h e_y."""
+    """(5 N, 2): the bubbles (as they are), then b + h e_x, b - h e_x, b + h e_y, b - h e_y."""
     n = len(bubbles)
     probes = np.empty((5 * n, 2))
-    for k, (dx, dy) in enumerate(((0.0, 0.0), (h, 0.0), (-h, 0.0), (0.0, h), (0.0, -h))):
+    probes[:n] = bubbles
+    for k, (dx, dy) in enumerate(((h, 0.0), (-h, 0.0), (0.0, h), (0.0, -h)), 1):
         for i in range(n):
             probes[k * n + i, 0] = bubbles[i, 0] + dx
             probes[k * n + i, 1] = bubbles[i, 1] + dy
     return probes
+
+
+@njit(cache=True)
+def _nan_as_blocked(rho: FloatArray) -> FloatArray:
+    """A copy of rho with NaN replaced by 0."""
+    out = rho.copy()
+    for i in range(len(out)):
+        if math.isnan(out[i]):
+            out[i] = 0.0
+    return out
+
+
+@njit(cache=True)
+def _moved_probes(bubbles: FloatArray, rho: FloatArray, split_first: bool, k_c: float,
+                  k_r: float, rho_0: float, h: float, r_min: float, r_max: float, s: float,
+                  o: float) -> FloatArray:
+    """One force iteration (:func:`_move`) and the probes of the moved band
+    (:func:`_probe_points`: its first N rows are the moved bubbles); none if ``split_first``
+    and a gap must be split first (:func:`_gaps_to_split`)."""
+    if split_first and len(_gaps_to_split(bubbles, rho[0], o, r_max, r_min)):
+        return np.empty((0, 2))
+    return _probe_points(_move(bubbles, rho, k_c, k_r, rho_0, h, r_min, r_max, s), h)
+
+
+@njit(cache=True)
+def _settled(bubbles: FloatArray, rho: FloatArray, split_first: bool, halt: bool, o: float,
+             r_min: float, r_max: float, v_max: float, a_max: float,
+             rho_slow: float) -> tuple[np.ndarray, float, float, float, bool]:
+    """The band's end of an update: (the bubbles :func:`_kept`, and the command of
+    :func:`_velocity` on them); no bubbles if ``split_first`` and a gap must be split first."""
+    if split_first and len(_gaps_to_split(bubbles, rho, o, r_max, r_min)):
+        return np.empty(0, dtype=np.int64), 0.0, 0.0, 0.0, False
+    keep = _kept(bubbles, rho, o, r_max)
+    vx, vy, length_m, feasible = _velocity(bubbles[keep], rho[keep], halt, o, r_min, r_max,
+                                           v_max, a_max, rho_slow)
+    return keep, vx, vy, length_m, feasible
 
 
 @njit(cache=True)
