@@ -31,20 +31,26 @@ Updates, each feature on its own, nearest neighbour with a Mahalanobis gate d^2 
 Static features have d/dp_b = 0; car features (Eq. 5) move with the belt, dc_W/dp_b = u_b (the
 belt's direction of travel), so a car seen by the laser corrects pose and p_b together.
 
+A scan's features are fused in order: each line, then each corner neither of whose two lines
+was used (a corner adds information only there); a laser scan's are extracted
+(:mod:`navstack.features`) and fused in one kernel call.
+
 The matched feature's innovation nu updates the state with the standard gain and the covariance
 in Joseph form::
 
     S = H P H^T + R,   K = P H^T S^-1,   x += K nu,   P = (I - K H) P (I - K H)^T + K R K^T
 
 The mapped features are tables of floats (the static ones, then the nearby cars' at p_b = 0,
-rebuilt when the nearby cars change). Compiled kernels do the arithmetic: each update searches
-every mapped feature for the smallest d^2 (a tie goes to the first row), then updates x and P
-with explicit 2x2 and 4x4 products; the prediction and the NEES are kernels too.
+rebuilt when the nearest car changes, which ends a scan's kernel call and resumes it on the new
+tables). Compiled kernels do the arithmetic: each update searches every mapped feature for the
+smallest d^2 (a tie goes to the first row), then updates x and P with explicit 2x2 and 4x4
+products; the prediction and the NEES are kernels too.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +58,7 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
+from navstack.features import FeatureConfig, KernelParameters, kernel_parameters, scan_features
 from navstack.geometry import (
     FloatArray,
     Pose2D,
@@ -61,8 +68,12 @@ from navstack.geometry import (
     wrap_scalar_compiled,
 )
 from navstack.map import StaticMap
+from navstack.sensing.laser import LaserMount, LaserScan
 
 DOF = 4
+# a state, or a row of H: the search loops pass these, nu and H as tuples (values to numba;
+# small array arguments cost more per candidate than the arithmetic)
+Row = tuple[float, float, float, float]
 _LEFT_NORMAL = np.array([-1.0, 1.0])  # (d_x, d_y)[::-1] * this = (-d_y, d_x), exactly
 
 # columns of the mapped-line table, one row per mapped segment (a car's at p_b = 0)
@@ -162,27 +173,23 @@ def _mul(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 @njit(cache=True)
-def _hph(H: FloatArray, P: FloatArray, i: int, j: int) -> float:
-    """Element (i, j) of H P H^T."""
-    total = 0.0
-    for k in range(DOF):
-        row = 0.0
-        for m in range(DOF):
-            row += P[k, m] * H[j, m]
-        total += H[i, k] * row
-    return total
-
-
-@njit(cache=True)
-def _innovation_covariance(H: FloatArray, P: FloatArray, R: FloatArray
+def _innovation_covariance(H: tuple[Row, Row], P: FloatArray, R: FloatArray
                            ) -> tuple[float, float, float, float]:
-    """S = H P H^T + R of a 2-row H, as (S_00, S_01, S_10, S_11)."""
-    return (_hph(H, P, 0, 0) + R[0, 0], _hph(H, P, 0, 1) + R[0, 1],
-            _hph(H, P, 1, 0) + R[1, 0], _hph(H, P, 1, 1) + R[1, 1])
+    """S = H P H^T + R of a 2-row H, as (S_00, S_01, S_10, S_11): with the rows
+    ``(P H^T)_k. = sum_m P_km H_.m`` of P H^T, ``(H P H^T)_ij = sum_k H_ik (P H^T)_kj``."""
+    s00 = s01 = s10 = s11 = 0.0
+    for k in range(DOF):
+        ph0 = ph1 = 0.0
+        for m in range(DOF):
+            ph0 += P[k, m] * H[0][m]
+            ph1 += P[k, m] * H[1][m]
+        s00, s01 = s00 + H[0][k] * ph0, s01 + H[0][k] * ph1
+        s10, s11 = s10 + H[1][k] * ph0, s11 + H[1][k] * ph1
+    return s00 + R[0, 0], s01 + R[0, 1], s10 + R[1, 0], s11 + R[1, 1]
 
 
 @njit(cache=True)
-def _d2(nu: FloatArray, H: FloatArray, P: FloatArray, R: FloatArray) -> float:
+def _d2(nu: tuple[float, float], H: tuple[Row, Row], P: FloatArray, R: FloatArray) -> float:
     """The Mahalanobis distance d^2 = nu^T S^-1 nu, S = H P H^T + R, with S^-1 the 2x2
     inverse written out."""
     s00, s01, s10, s11 = _innovation_covariance(H, P, R)
@@ -191,11 +198,15 @@ def _d2(nu: FloatArray, H: FloatArray, P: FloatArray, R: FloatArray) -> float:
 
 
 @njit(cache=True)
-def _update(x: FloatArray, P: FloatArray, nu: FloatArray, H: FloatArray, R: FloatArray) -> None:
+def _update(x: FloatArray, P: FloatArray, nu: tuple[float, float], H_rows: tuple[Row, Row],
+            R: FloatArray) -> None:
     """Update x and P in place: S = H P H^T + R, K = P H^T S^-1, x += K nu (theta wrapped)
     and the Joseph form P = (I - K H) P (I - K H)^T + K R K^T."""
-    s00, s01, s10, s11 = _innovation_covariance(H, P, R)
+    s00, s01, s10, s11 = _innovation_covariance(H_rows, P, R)
     det = s00 * s11 - s01 * s10
+    H = np.empty((2, DOF))
+    for j in range(DOF):
+        H[0, j], H[1, j] = H_rows[0][j], H_rows[1][j]
     PHt = _mul(P, H.T)
     K = np.empty((DOF, 2))
     for i in range(DOF):            # P H^T S^-1, S^-1 = [[s11, -s01], [-s10, s00]] / det S
@@ -214,22 +225,23 @@ def _update(x: FloatArray, P: FloatArray, nu: FloatArray, H: FloatArray, R: Floa
 
 
 @njit(cache=True)
-def _overlaps(lines: FloatArray, k: int, ends_w: FloatArray, p_b_m: float,
-              margin_m: float) -> bool:
-    """Whether the measured segment (endpoints (2, 2) in W) overlaps mapped line k within the
+def _overlaps(lines: FloatArray, k: int, ends_w: tuple[tuple[float, float], tuple[float, float]],
+              p_b_m: float, margin_m: float) -> bool:
+    """Whether the measured segment (its endpoints in W) overlaps mapped line k within the
     margin: the endpoints' positions along it, s = t . p - (t . start + p_b t . u_b), reach
     into [-margin, length + margin]."""
     start = lines[k, _START_ALONG] + p_b_m * lines[k, _ALONG_PER_P_B]
-    s_a = (ends_w[0, 0] * lines[k, _UNIT_X] + ends_w[0, 1] * lines[k, _UNIT_Y]) - start
-    s_b = (ends_w[1, 0] * lines[k, _UNIT_X] + ends_w[1, 1] * lines[k, _UNIT_Y]) - start
+    (ax, ay), (bx, by) = ends_w
+    s_a = (ax * lines[k, _UNIT_X] + ay * lines[k, _UNIT_Y]) - start
+    s_b = (bx * lines[k, _UNIT_X] + by * lines[k, _UNIT_Y]) - start
     return max(s_a, s_b) >= -margin_m and min(s_a, s_b) <= lines[k, _LENGTH] + margin_m
 
 
 @njit(cache=True)
-def _line_model(lines: FloatArray, k: int, alpha: float, rho: float, x: FloatArray,
-                ux: float, uy: float, nu: FloatArray, H: FloatArray) -> None:
-    """Fill in the innovation nu (alpha, rho) of a measured line against mapped line k and
-    the rho row of H (the alpha row is [0, 0, -1, 0])."""
+def _line_model(lines: FloatArray, k: int, alpha: float, rho: float, x: Row, ux: float,
+                uy: float) -> tuple[tuple[float, float], tuple[Row, Row]]:
+    """The innovation nu (alpha, rho) of a measured line against mapped line k, at the state
+    x, and H."""
     start_x, start_y = lines[k, _START_X], lines[k, _START_Y]
     nx, ny = lines[k, _NORMAL_X], lines[k, _NORMAL_Y]
     moving = lines[k, _MOVING] != 0.0
@@ -240,10 +252,8 @@ def _line_model(lines: FloatArray, k: int, alpha: float, rho: float, x: FloatArr
     if rho_w - n_dot_p < 0.0:                      # orient the normal away from the robot
         nx, ny, rho_w, n_dot_p = -nx, -ny, -rho_w, -n_dot_p
         normal_angle = lines[k, _FLIPPED_ANGLE]
-    nu[0] = wrap_scalar_compiled(alpha - (normal_angle - x[2]))
-    nu[1] = rho - (rho_w - n_dot_p)
-    H[1, 0], H[1, 1] = -nx, -ny
-    H[1, 3] = nx * ux + ny * uy if moving else 0.0
+    nu = (wrap_scalar_compiled(alpha - (normal_angle - x[2])), rho - (rho_w - n_dot_p))
+    return nu, ((0.0, 0.0, -1.0, 0.0), (-nx, -ny, 0.0, nx * ux + ny * uy if moving else 0.0))
 
 
 @njit(cache=True)
@@ -253,64 +263,120 @@ def _line_update(x: FloatArray, P: FloatArray, lines: FloatArray, alpha_rad: flo
     """(row, d^2) of the mapped line that a line measured in R overlaps with the smallest d^2
     inside the gate, and x, P updated with it in place; row -1 (x, P unchanged) if none."""
     alpha, rho = canonical_line(alpha_rad, rho_m)
+    state = (x[0], x[1], x[2], x[3])
     c, s = math.cos(x[2]), math.sin(x[2])
-    ends_w = np.empty((2, 2))
-    for k in range(2):
-        ax, ay = endpoints_r[k, 0], endpoints_r[k, 1]
-        ends_w[k, 0], ends_w[k, 1] = ax * c - ay * s + x[0], ax * s + ay * c + x[1]
-    nu, H = np.empty(2), np.zeros((2, DOF))
-    H[0, 2] = -1.0
+    (ax, ay), (bx, by) = (endpoints_r[0, 0], endpoints_r[0, 1]), (endpoints_r[1, 0],
+                                                                  endpoints_r[1, 1])
+    ends_w = ((ax * c - ay * s + x[0], ax * s + ay * c + x[1]),
+              (bx * c - by * s + x[0], bx * s + by * c + x[1]))
     best, best_d2 = -1, gate_chi2
     for k in range(len(lines)):
         if _overlaps(lines, k, ends_w, x[3], margin_m):
-            _line_model(lines, k, alpha, rho, x, ux, uy, nu, H)
+            nu, H = _line_model(lines, k, alpha, rho, state, ux, uy)
             d2 = _d2(nu, H, P, R)
             if d2 < best_d2:
                 best, best_d2 = k, d2
     if best >= 0:
-        _line_model(lines, best, alpha, rho, x, ux, uy, nu, H)
+        nu, H = _line_model(lines, best, alpha, rho, state, ux, uy)
         _update(x, P, nu, H, R)
     return best, best_d2
 
 
 @njit(cache=True)
-def _corner_model(corners: FloatArray, k: int, z: FloatArray, x: FloatArray, c: float,
-                  s: float, ux: float, uy: float, nu: FloatArray, H: FloatArray) -> None:
-    """Fill in the innovation nu = z - R(theta)^T (c_W - p_r) of a measured corner against
-    mapped corner k, and H = [-R^T, dR^T/dtheta (c_W - p_r), R^T dc_W/dp_b]; (c, s) is
-    (cos theta, sin theta)."""
+def _corner_model(corners: FloatArray, k: int, z: tuple[float, float], x: Row, c: float,
+                  s: float, ux: float, uy: float
+                  ) -> tuple[tuple[float, float], tuple[Row, Row]]:
+    """The innovation nu = z - R(theta)^T (c_W - p_r) of a measured corner against mapped
+    corner k, at the state x, and H = [-R^T, dR^T/dtheta (c_W - p_r), R^T dc_W/dp_b]; (c, s)
+    is (cos theta, sin theta)."""
     moving = corners[k, _CORNER_MOVING] != 0.0
     corner_x, corner_y = corners[k, _CORNER_X], corners[k, _CORNER_Y]
     if moving:
         corner_x, corner_y = corner_x + ux * x[3], corner_y + uy * x[3]
     rel_x, rel_y = corner_x - x[0], corner_y - x[1]
-    nu[0] = z[0] - (c * rel_x + s * rel_y)
-    nu[1] = z[1] - (-s * rel_x + c * rel_y)
-    H[0, 0], H[0, 1], H[0, 2] = -c, -s, -s * rel_x + c * rel_y
-    H[1, 0], H[1, 1], H[1, 2] = s, -c, -c * rel_x - s * rel_y
-    H[0, 3] = c * ux + s * uy if moving else 0.0
-    H[1, 3] = -s * ux + c * uy if moving else 0.0
+    nu = (z[0] - (c * rel_x + s * rel_y), z[1] - (-s * rel_x + c * rel_y))
+    return nu, ((-c, -s, -s * rel_x + c * rel_y, c * ux + s * uy if moving else 0.0),
+                (s, -c, -c * rel_x - s * rel_y, -s * ux + c * uy if moving else 0.0))
 
 
 @njit(cache=True)
-def _corner_update(x: FloatArray, P: FloatArray, corners: FloatArray, z: FloatArray,
+def _corner_update(x: FloatArray, P: FloatArray, corners: FloatArray, z_r: FloatArray,
                    R: FloatArray, ux: float, uy: float,
                    gate_chi2: float) -> tuple[int, float]:
     """(row, d^2) of the mapped corner with the smallest d^2 to a corner measured in R, if
     inside the gate, and x, P updated with it in place; row -1 (x, P unchanged) if none."""
-    nu, H = np.empty(2), np.empty((2, DOF))
+    z, state = (z_r[0], z_r[1]), (x[0], x[1], x[2], x[3])
     c, s = math.cos(x[2]), math.sin(x[2])
     best, best_d2 = -1, np.inf
     for k in range(len(corners)):
-        _corner_model(corners, k, z, x, c, s, ux, uy, nu, H)
+        nu, H = _corner_model(corners, k, z, state, c, s, ux, uy)
         d2 = _d2(nu, H, P, R)
         if d2 < best_d2:
             best, best_d2 = k, d2
     if best < 0 or not best_d2 < gate_chi2:
         return -1, best_d2
-    _corner_model(corners, best, z, x, c, s, ux, uy, nu, H)
+    nu, H = _corner_model(corners, best, z, state, c, s, ux, uy)
     _update(x, P, nu, H, R)
     return best, best_d2
+
+
+@njit(cache=True)
+def _nearest_car(x: FloatArray, car_line: tuple[float, float, float, float], ux: float,
+                 uy: float) -> int:
+    """The index of the car nearest the robot at state x (Eq. 2 solved for the index):
+    car_line is (origin x, origin y) of the belt in W, s_0 and the spacing d."""
+    origin_x, origin_y, first_car_x_b_m, spacing_m = car_line
+    along = ux * (x[0] - origin_x) + uy * (x[1] - origin_y)
+    return round((x[3] + first_car_x_b_m - along) / spacing_m)
+
+
+@njit(cache=True)
+def _fuse_features(measured_lines: FloatArray, line_covs: FloatArray, line_ends_r: FloatArray,
+                   corner_lines: np.ndarray, corner_points_r: FloatArray,
+                   corner_covs: FloatArray, used_lines: np.ndarray, x: FloatArray, P: FloatArray,
+                   lines: FloatArray, corners: FloatArray, first: int, ux: float, uy: float,
+                   gate_chi2: float, margin_m: float,
+                   car_line: tuple[float, float, float, float], has_cars: bool,
+                   nearest_car: int) -> tuple[int, int, int]:
+    """Fuse a scan's features from feature ``first`` on, in order (the lines, then the corners):
+    :func:`_line_update` for each line (used_lines[k] set if it matched), then
+    :func:`_corner_update` for each corner neither of whose lines (corner_lines (C, 2)) was
+    used. With cars, it stops after an update that moves the nearest car (:func:`_nearest_car`)
+    away from ``nearest_car``: the tables no longer hold the nearby cars. Returns (the next
+    feature, the number of features, the number fused)."""
+    count, fused = len(measured_lines), 0
+    total = count + len(corner_points_r)
+    for k in range(first, total):
+        if k < count:
+            row, _ = _line_update(x, P, lines, measured_lines[k, 0], measured_lines[k, 1],
+                                  line_covs[k], line_ends_r[k], ux, uy, gate_chi2, margin_m)
+            used_lines[k] = row >= 0
+        elif used_lines[corner_lines[k - count, 0]] or used_lines[corner_lines[k - count, 1]]:
+            continue
+        else:
+            row, _ = _corner_update(x, P, corners, corner_points_r[k - count],
+                                    corner_covs[k - count], ux, uy, gate_chi2)
+        if row >= 0:
+            fused += 1
+            if has_cars and _nearest_car(x, car_line, ux, uy) != nearest_car:
+                return k + 1, total, fused
+    return total, total, fused
+
+
+@njit(cache=True)
+def _fuse_scan(ranges_m: FloatArray, directions_r: FloatArray, mount_x_m: float,
+               mount_y_m: float, increment_rad: float, feature_parameters: KernelParameters,
+               used_lines: np.ndarray, x: FloatArray, P: FloatArray, lines: FloatArray,
+               corners: FloatArray, first: int, ux: float, uy: float, gate_chi2: float,
+               margin_m: float, car_line: tuple[float, float, float, float], has_cars: bool,
+               nearest_car: int) -> tuple[int, int, int]:
+    """:func:`_fuse_features` of the features of a laser scan
+    (:func:`navstack.features.scan_features`; extracted again if the fusion resumes)."""
+    found = scan_features(ranges_m, directions_r, mount_x_m, mount_y_m, increment_rad,
+                          feature_parameters)
+    return _fuse_features(found[0], found[1], found[2], found[5], found[6], found[7], used_lines,
+                          x, P, lines, corners, first, ux, uy, gate_chi2, margin_m, car_line,
+                          has_cars, nearest_car)
 
 
 @njit(cache=True)
@@ -375,11 +441,12 @@ class BeltEkf:
         features = static_map.features_w
         self._static_lines = np.array([seg.points for seg in features.segments]).reshape(-1, 2, 2)
         self._static_corners = np.array(features.corners, dtype=float).reshape(-1, 2)
-        self._tables_cache: tuple[range | None, FloatArray, FloatArray] | None = None
+        self._tables_cache: tuple[int | None, FloatArray, FloatArray] | None = None
         cars = static_map.cars
-        # where the car line starts (W) and how it is spaced, for _car_indices
+        # where the car line starts (W) and how it is spaced, for _nearest_car
         self._car_line = None if cars is None else (
-            cars.belt.frame_w.x, cars.belt.frame_w.y, cars.first_car_x_b_m, cars.spacing_m)
+            float(cars.belt.frame_w.x), float(cars.belt.frame_w.y),
+            float(cars.first_car_x_b_m), float(cars.spacing_m))
 
     @property
     def x(self) -> FloatArray:
@@ -422,22 +489,24 @@ class BeltEkf:
                  (q_v, q_v, q_omega, q_b + float(belt_speed_sigma_m_s) ** 2 * dt_s))
 
     # ---------------------------------------------------------------- updates (Eq. 5)
+    def _nearest_car(self) -> int | None:
+        """The index of the car nearest the robot; None without cars."""
+        if self._car_line is None:
+            return None
+        return _nearest_car(self._x, self._car_line, *self._belt_direction)
+
     def _car_indices(self) -> range:
         """The cars near the robot (the previous, the nearest and the next)."""
-        origin_x, origin_y, first_car_x_b_m, spacing_m = self._car_line
-        ux, uy = self._belt_direction
-        x, y, _, p_b = self._x.tolist()
-        along = ux * (x - origin_x) + uy * (y - origin_y)
-        nearest = round((p_b + first_car_x_b_m - along) / spacing_m)
+        nearest = self._nearest_car()
         return range(nearest - 1, nearest + 2)
 
     def _tables(self) -> tuple[FloatArray, FloatArray]:
         """The mapped-line and mapped-corner tables: the static features, then the nearby
-        cars' at p_b = 0 (rebuilt when the nearby cars change)."""
-        indices = None if self.map.cars is None else self._car_indices()
-        if self._tables_cache is None or self._tables_cache[0] != indices:
+        cars' at p_b = 0 (rebuilt when the nearest car changes)."""
+        nearest = self._nearest_car()
+        if self._tables_cache is None or self._tables_cache[0] != nearest:
             segments, corners = [], []
-            for index in indices or ():
+            for index in () if nearest is None else range(nearest - 1, nearest + 2):
                 features = self.map.cars.car_features_w(index, 0.0)
                 segments += [seg.points for seg in features.segments]
                 corners += features.corners
@@ -445,7 +514,7 @@ class BeltEkf:
             points = np.concatenate((self._static_corners, np.reshape(corners, (-1, 2))))
             moving_lines = np.arange(len(lines)) >= len(self._static_lines)
             moving_corners = np.arange(len(points)) >= len(self._static_corners)
-            self._tables_cache = (indices, _line_table(lines, moving_lines, self.belt_direction_w),
+            self._tables_cache = (nearest, _line_table(lines, moving_lines, self.belt_direction_w),
                                   _corner_table(points, moving_corners))
         return self._tables_cache[1], self._tables_cache[2]
 
@@ -475,6 +544,43 @@ class BeltEkf:
         if row < 0:
             return None
         return Association("corner", bool(corners[row, _CORNER_MOVING]), d2)
+
+    def fuse_features(self, lines: FloatArray, line_covs: FloatArray, line_ends_r: FloatArray,
+                      corner_lines: np.ndarray, corner_points_r: FloatArray,
+                      corner_covs: FloatArray) -> int:
+        """Fuse the features of one scan measured in R, in order, and return how many matched:
+        each line (alpha, rho) (L, 2) with its covariance (L, 2, 2) and endpoints (L, 2, 2), as
+        :meth:`update_line`; then each corner (C, 2) with its covariance (C, 2, 2), as
+        :meth:`update_corner`, unless one of its two lines (indices (C, 2) into the lines) was
+        used: a corner adds information only where neither of its lines did."""
+        return self._fuse(_fuse_features, (
+            lines, line_covs, line_ends_r, corner_lines, corner_points_r, corner_covs,
+            np.zeros(len(lines), dtype=np.bool_)))
+
+    def fuse_laser_scan(self, scan: LaserScan, mount: LaserMount,
+                        features: FeatureConfig) -> int:
+        """:meth:`fuse_features` of the lines and corners of a laser scan from the scanner on
+        ``mount`` (:func:`navstack.features.feature_arrays`), extracted in the same kernel."""
+        return self._fuse(_fuse_scan, (
+            scan.ranges_m, scan.directions_r(mount), mount.x_m, mount.y_m,
+            scan.angle_increment_rad, kernel_parameters(features),
+            np.zeros(scan.n_beams, dtype=np.bool_)))       # more than the lines there can be
+
+    def _fuse(self, kernel: Callable[..., tuple[int, int, int]], measured: tuple) -> int:
+        """Run a fusion kernel (:func:`_fuse_features` or :func:`_fuse_scan`) on the measured
+        features until it has fused them all, with the tables of the cars near the robot."""
+        ux, uy = self._belt_direction
+        gate, margin = self.config.gate_chi2, self.config.overlap_margin_m
+        has_cars = self._car_line is not None
+        car_line = self._car_line if has_cars else (0.0, 0.0, 0.0, 1.0)
+        first, total, fused = 0, 1, 0
+        while first < total:       # or the nearest car changed: on with the new tables
+            lines, corners = self._tables()
+            first, total, more = kernel(*measured, self._x, self._P, lines, corners, first, ux,
+                                        uy, gate, margin, car_line, has_cars,
+                                        self._tables_cache[0] if has_cars else 0)
+            fused += more
+        return fused
 
     def car_pose_w(self, index: int) -> Pose2D:
         """Eq. 2 at the estimated belt position."""
