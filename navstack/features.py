@@ -247,7 +247,10 @@ def _fit(run: FloatArray) -> tuple[float, float, float, float]:
     """TLS line (alpha, rho), rho >= 0, through the points (n >= 2, 2) of a run (step 4), and
     their centroid."""
     n = len(run)
-    cx, cy = run[:, 0].sum() / n, run[:, 1].sum() / n
+    sum_x = sum_y = 0.0
+    for i in range(n):
+        sum_x, sum_y = sum_x + run[i, 0], sum_y + run[i, 1]
+    cx, cy = sum_x / n, sum_y / n
     sxx = syy = sxy = 0.0
     for i in range(n):
         dx, dy = run[i, 0] - cx, run[i, 1] - cy
@@ -264,10 +267,10 @@ def _fits(run: FloatArray, threshold_m: float) -> bool:
     """Whether every point of a run is within threshold_m of their TLS line."""
     alpha, rho, _, _ = _fit(run)
     c, s = math.cos(alpha), math.sin(alpha)
-    worst = 0.0
-    for i in range(len(run)):
-        worst = max(worst, abs(run[i, 0] * c + run[i, 1] * s - rho))
-    return worst <= threshold_m
+    i = 0                                   # up to the first point farther away
+    while i < len(run) and abs(run[i, 0] * c + run[i, 1] * s - rho) <= threshold_m:
+        i += 1
+    return i == len(run)
 
 
 @njit(cache=True)
