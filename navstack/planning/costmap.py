@@ -190,7 +190,7 @@ def cell_of(rows: int, cols: int, x: float, y: float, x0: float, y0: float,
 
 
 @njit(cache=True)
-def _mark(occupied: np.ndarray, x: float, y: float, x0: float, y0: float, s: float) -> None:
+def mark(occupied: np.ndarray, x: float, y: float, x0: float, y0: float, s: float) -> None:
     """Mark the cell holding the point (x, y), if it is on the map."""
     i, j = cell_of(occupied.shape[0], occupied.shape[1], x, y, x0, y0, s)
     if i >= 0:
@@ -201,22 +201,29 @@ def _mark(occupied: np.ndarray, x: float, y: float, x0: float, y0: float, s: flo
 def _mark_points(occupied: np.ndarray, points: FloatArray, x0: float, y0: float,
                  s: float) -> None:
     for k in range(len(points)):
-        _mark(occupied, points[k, 0], points[k, 1], x0, y0, s)
+        mark(occupied, points[k, 0], points[k, 1], x0, y0, s)
 
 
 @njit(cache=True)
 def _mark_discs(occupied: np.ndarray, points: FloatArray, x0: float, y0: float, s: float,
                 r: int) -> None:
-    """Every cell (i + di, j + dj), di^2 + dj^2 <= r^2, around the cell (i, j) of a point."""
-    rows, cols = occupied.shape
     for k in range(len(points)):
-        i, j = cell_of(rows, cols, points[k, 0], points[k, 1], x0, y0, s)
-        if i < 0:
-            continue
-        for di in range(-r, r + 1):
-            for dj in range(-r, r + 1):
-                if di * di + dj * dj <= r * r and 0 <= i + di < rows and 0 <= j + dj < cols:
-                    occupied[i + di, j + dj] = True
+        mark_disc(occupied, points[k, 0], points[k, 1], x0, y0, s, r)
+
+
+@njit(cache=True)
+def mark_disc(occupied: np.ndarray, x: float, y: float, x0: float, y0: float, s: float,
+              r: int) -> None:
+    """Every cell (i + di, j + dj), di^2 + dj^2 <= r^2, around the cell (i, j) of the point
+    (x, y), if it is on the map."""
+    rows, cols = occupied.shape
+    i, j = cell_of(rows, cols, x, y, x0, y0, s)
+    if i < 0:
+        return
+    for di in range(-r, r + 1):
+        for dj in range(-r, r + 1):
+            if di * di + dj * dj <= r * r and 0 <= i + di < rows and 0 <= j + dj < cols:
+                occupied[i + di, j + dj] = True
 
 
 @njit(cache=True)
@@ -227,7 +234,7 @@ def _mark_segment(occupied: np.ndarray, ax: float, ay: float, bx: float, by: flo
     n = max(2, math.ceil(math.hypot(dx, dy) / (0.5 * s)) + 1)
     for k in range(n):
         t = k / (n - 1)
-        _mark(occupied, ax + t * dx, ay + t * dy, x0, y0, s)
+        mark(occupied, ax + t * dx, ay + t * dy, x0, y0, s)
 
 
 @njit(cache=True)

@@ -34,8 +34,8 @@ from scipy import ndimage
 
 from navstack.config import StrictConfig, param
 from navstack.errors import PlanningError
-from navstack.geometry import FloatArray
-from navstack.planning.costmap import Costmap, CostmapConfig, bilinear_at, cell_of
+from navstack.geometry import FloatArray, kernel_array
+from navstack.planning.costmap import Costmap, CostmapConfig, bilinear_at, cell_of, mark, mark_disc
 from navstack.planning.elastic_band import BandCommand, ElasticBand, ElasticBandConfig
 from navstack.planning.global_planner import GlobalPlannerConfig, make_global_planner
 from navstack.planning.moving_goal import interception_time_s
@@ -96,12 +96,13 @@ class Navigator:
     def _layered(self, costmap: Costmap, obstacles: Obstacles, robot_xy: FloatArray) -> Costmap:
         if len(obstacles.cars_w):
             costmap.mark_polygons(obstacles.cars_w)
-        points = np.asarray(obstacles.points_w, float).reshape(-1, 2)
-        points = points[np.linalg.norm(points - robot_xy, axis=1) <= self.config.obstacle_range_m]
-        if self.config.person_padding_m > 0.0:
-            costmap.mark_discs(self._unexplained(points, obstacles.cars_w),
-                               self.config.person_padding_m)
-        costmap.mark_points(points)
+        c = self.config
+        padding_cells = int(c.person_padding_m / costmap.config.resolution_m) \
+            if c.person_padding_m > 0.0 else -1
+        _mark_returns(costmap.occupied, *costmap.frame, kernel_array(obstacles.points_w, -1, 2),
+                      float(robot_xy[0]), float(robot_xy[1]), c.obstacle_range_m,
+                      self._static_known, *self.static.frame, _car_array(obstacles.cars_w),
+                      c.explained_within_m, padding_cells)
         costmap.inflate(self.footprint_r, self.heading_rad)
         return costmap
 
@@ -109,9 +110,8 @@ class Navigator:
         """The laser returns farther than ``explained_within_m`` from the static map and
         from every car: people, carts - what the robot keeps ``person_padding_m`` more
         clearance from. Returns beyond the static map count as explained."""
-        cars = np.ascontiguousarray(cars_w, dtype=float).reshape(-1, *np.shape(cars_w)[-2:])
         unexplained = _unexplained(np.ascontiguousarray(points, dtype=float),
-                                   self._static_known, *self.static.frame, cars,
+                                   self._static_known, *self.static.frame, _car_array(cars_w),
                                    self.config.explained_within_m)
         return points[unexplained]
 
@@ -204,6 +204,11 @@ class Navigator:
         return velocity, command
 
 
+def _car_array(cars_w: FloatArray) -> FloatArray:
+    """The car outlines (M, K, 2) as the kernels take them."""
+    return np.ascontiguousarray(cars_w, dtype=float).reshape(-1, *np.shape(cars_w)[-2:])
+
+
 def polygons_distance_m(polygons_w: FloatArray, points_w: FloatArray) -> FloatArray:
     """Distance (N,) from each point to the nearest edge of any polygon (M, K, 2)."""
     polygons = np.ascontiguousarray(polygons_w, dtype=float)
@@ -238,28 +243,64 @@ def _edges_distance(px: float, py: float, poly: FloatArray) -> float:
 @njit(cache=True)
 def _unexplained(points: FloatArray, known: np.ndarray, x0: float, y0: float, s: float,
                  cars: FloatArray, reach_m: float) -> np.ndarray:
-    """Which points are on the map, in a cell not ``known`` (within reach of the static map)
-    and farther than ``reach_m`` from every car. A car is measured only if its bounding box,
-    grown by ``reach_m`` and a slack far above the round-off, holds the point: a point is no
-    nearer to a polygon's edges than to its box."""
+    """Which points are :func:`_is_unexplained`."""
+    lower, upper = _grown_boxes(cars, reach_m)
+    out = np.zeros(len(points), dtype=np.bool_)
+    for n in range(len(points)):
+        out[n] = _is_unexplained(points[n, 0], points[n, 1], known, x0, y0, s, cars, lower,
+                                 upper, reach_m)
+    return out
+
+
+@njit(cache=True)
+def _grown_boxes(cars: FloatArray, reach_m: float) -> tuple[FloatArray, FloatArray]:
+    """The cars' bounding boxes (lower and upper corners, (M, 2) each) grown by ``reach_m``
+    and a slack far above the round-off."""
     lower, upper = np.empty((len(cars), 2)), np.empty((len(cars), 2))
     for m in range(len(cars)):
         for axis in range(2):
             lower[m, axis] = cars[m, :, axis].min() - reach_m - _SLACK_M
             upper[m, axis] = cars[m, :, axis].max() + reach_m + _SLACK_M
-    out = np.zeros(len(points), dtype=np.bool_)
+    return lower, upper
+
+
+@njit(cache=True)
+def _is_unexplained(px: float, py: float, known: np.ndarray, x0: float, y0: float, s: float,
+                    cars: FloatArray, lower: FloatArray, upper: FloatArray,
+                    reach_m: float) -> bool:
+    """Whether the point is on the map, in a cell not ``known`` (within reach of the static
+    map) and farther than ``reach_m`` from every car. A car is measured only if its grown
+    bounding box (:func:`_grown_boxes`) holds the point: a point is no nearer to a polygon's
+    edges than to its box."""
+    i, j = cell_of(known.shape[0], known.shape[1], px, py, x0, y0, s)
+    if i < 0 or known[i, j]:
+        return False
+    for m in range(len(cars)):
+        if (lower[m, 0] <= px <= upper[m, 0] and lower[m, 1] <= py <= upper[m, 1]
+                and _edges_distance(px, py, cars[m]) <= reach_m):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _mark_returns(occupied: np.ndarray, x0: float, y0: float, s: float, points: FloatArray,
+                  robot_x: float, robot_y: float, range_m: float, known: np.ndarray,
+                  kx0: float, ky0: float, ks: float, cars: FloatArray, reach_m: float,
+                  padding_cells: int) -> None:
+    """The obstacle layer of the laser returns within ``range_m`` of the robot (|p - r| as
+    ``np.linalg.norm`` rounds it): each return's cell and, if ``padding_cells`` >= 0, the
+    cells within ``padding_cells`` of those :func:`_is_unexplained` (known: the static map's
+    grid with origin (kx0, ky0) and cell size ks)."""
+    lower, upper = _grown_boxes(cars, reach_m)
     for n in range(len(points)):
         px, py = points[n, 0], points[n, 1]
-        i, j = cell_of(known.shape[0], known.shape[1], px, py, x0, y0, s)
-        if i < 0 or known[i, j]:
+        dx, dy = px - robot_x, py - robot_y
+        if not math.sqrt(dx * dx + dy * dy) <= range_m:
             continue
-        out[n] = True
-        for m in range(len(cars)):
-            if (lower[m, 0] <= px <= upper[m, 0] and lower[m, 1] <= py <= upper[m, 1]
-                    and _edges_distance(px, py, cars[m]) <= reach_m):
-                out[n] = False
-                break
-    return out
+        mark(occupied, px, py, x0, y0, s)
+        if padding_cells >= 0 and _is_unexplained(px, py, known, kx0, ky0, ks, cars, lower,
+                                                   upper, reach_m):
+            mark_disc(occupied, px, py, x0, y0, s, padding_cells)
 
 
 @njit(cache=True)
