@@ -51,26 +51,13 @@ def octile(a: tuple[int, int], b: tuple[int, int], cell_m: float) -> float:
     return _octile(a[0] - b[0], a[1] - b[1], cell_m)
 
 
-@njit(cache=True)
-def penalties(cost: FloatArray, weight: float) -> FloatArray:
-    """The factor 1 + w cost(v) of every cell, on the grid padded by one cell on each side;
-    inf marks lethal cells and the padding (off the map), which are never entered."""
-    rows, cols = cost.shape
-    factor = np.full((rows + 2, cols + 2), math.inf)
-    for i in range(rows):
-        for j in range(cols):
-            if not cost[i, j] >= LETHAL:
-                factor[i + 1, j + 1] = 1.0 + weight * cost[i, j]
-    return factor
-
-
 def plan_cells(costmap: Costmap, start: tuple[int, int], goal: tuple[int, int],
                config: AStarConfig) -> GridPlan:
     """Cheapest 8-connected path of cells from start to goal; typed errors when there is none.
 
-    The search (:func:`_search`, compiled) runs on flat indices k = (i + 1) w + (j + 1) of the
-    padded grid of :func:`penalties`. The indices order as the (row, column) cells do, so the
-    heap breaks ties as it would on cells."""
+    The search (:func:`_search`, compiled) runs on the flat indices k = i w + j of the cells
+    (w columns). The indices order as the (row, column) cells do, so the heap breaks ties as
+    it would on cells."""
     for cell, error in ((start, "start"), (goal, "goal")):
         if not costmap.contains(cell):
             raise OutsideMap(f"{error} cell {cell} is outside the {costmap.shape} costmap")
@@ -78,33 +65,31 @@ def plan_cells(costmap: Costmap, start: tuple[int, int], goal: tuple[int, int],
         raise StartOccupied(f"start cell {start} is inside an obstacle or its inflation")
     if costmap.lethal(goal):
         raise GoalOccupied(f"goal cell {goal} is inside an obstacle or its inflation")
-    factor = penalties(np.ascontiguousarray(costmap.cost, dtype=float), config.cost_weight)
-    width = factor.shape[1]
-    source = (start[0] + 1) * width + start[1] + 1
-    target = (goal[0] + 1) * width + goal[1] + 1
-    path, cost_m, expansions = _search(factor, source, target, costmap.config.resolution_m)
+    cost = np.ascontiguousarray(costmap.cost, dtype=float)
+    width = cost.shape[1]
+    path, cost_m, expansions = _search(cost, config.cost_weight, start[0] * width + start[1],
+                                       goal[0] * width + goal[1], costmap.config.resolution_m)
     if not len(path):
         raise NoValidPathCouldBeFound(f"no free path from cell {start} to cell {goal}")
-    cells = tuple((k // width - 1, k % width - 1) for k in path.tolist())
-    return GridPlan(cells, cost_m, expansions)
+    return GridPlan(tuple((k // width, k % width) for k in path.tolist()), cost_m, expansions)
 
 
 @njit(cache=True)
-def _search(factor: FloatArray, source: int, target: int,
+def _search(cost: FloatArray, weight: float, source: int, target: int,
             cell_m: float) -> tuple[np.ndarray, float, int]:
-    """A* from flat index ``source`` to ``target`` of the padded grid ``factor``: (the flat
-    indices from source to target, the path's cost, the expansions); no indices if there
-    is no path. Frontier entries (f, g, k) are distinct (a cell is pushed again only with a
-    smaller g), so they pop in one order, whatever the heap's layout."""
-    width = factor.shape[1]
-    flat = factor.ravel()
-    g = np.full(flat.size, math.inf)
-    g[source] = 0.0
-    parent = np.full(flat.size, -1, dtype=np.int64)
+    """A* from flat index ``source`` to ``target`` of the cost grid: (the flat indices from
+    source to target, the path's cost, the expansions); no indices if there is no path.
+    Frontier entries (f, g, k) are distinct (a cell is pushed again only with a smaller g),
+    so they pop in one order, whatever the heap's layout. Only the cells reached are written
+    (g and the parents, k + 1, start as zeros: untouched memory is never paged in)."""
+    rows, cols = cost.shape
+    flat = cost.ravel()
+    g = np.zeros(flat.size)
+    parent = np.zeros(flat.size, dtype=np.int64)     # the parent's k + 1; 0: not reached
     closed = np.zeros(flat.size, dtype=np.bool_)
-    gi, gj = target // width, target % width
+    gi, gj = target // cols, target % cols
     expansions = 0
-    frontier = [(_octile(source // width - gi, source % width - gj, cell_m), 0.0, source)]
+    frontier = [(_octile(source // cols - gi, source % cols - gj, cell_m), 0.0, source)]
     while frontier:
         _, g_u, u = heapq.heappop(frontier)
         if closed[u]:
@@ -113,21 +98,30 @@ def _search(factor: FloatArray, source: int, target: int,
             return _walk_back(parent, target), g_u, expansions
         closed[u] = True
         expansions += 1
-        ui, uj = u // width, u % width
+        ui, uj = u // cols, u % cols
         for di, dj in NEIGHBOURS:
-            v = u + di * width + dj
-            f_v = flat[v]
+            if not (0 <= ui + di < rows and 0 <= uj + dj < cols):
+                continue
+            v = u + di * cols + dj
+            f_v = _penalty(flat[v], weight)
             if f_v == math.inf:
                 continue
             diagonal = di != 0 and dj != 0
-            if diagonal and (flat[u + di * width] == math.inf or flat[u + dj] == math.inf):
+            if diagonal and (_penalty(flat[u + di * cols], weight) == math.inf
+                             or _penalty(flat[u + dj], weight) == math.inf):
                 continue             # a diagonal step may not cut a lethal corner
             g_v = g_u + cell_m * (SQRT2 if diagonal else 1.0) * f_v
-            if g_v < g[v]:
-                g[v], parent[v] = g_v, u
+            if g_v < (g[v] if parent[v] or v == source else math.inf):
+                g[v], parent[v] = g_v, u + 1
                 heapq.heappush(frontier, (g_v + _octile(ui + di - gi, uj + dj - gj, cell_m),
                                           g_v, v))
     return np.empty(0, dtype=np.int64), math.inf, expansions
+
+
+@njit(cache=True)
+def _penalty(cost: float, weight: float) -> float:
+    """The factor 1 + w cost(v) of entering a cell; inf if it is lethal (never entered)."""
+    return math.inf if cost >= LETHAL else 1.0 + weight * cost
 
 
 @njit(cache=True)
@@ -139,10 +133,10 @@ def _octile(di: int, dj: int, cell_m: float) -> float:
 
 @njit(cache=True)
 def _walk_back(parent: np.ndarray, goal: int) -> np.ndarray:
-    """The flat indices from the start (parent -1) to the goal."""
+    """The flat indices from the start (no parent) to the goal."""
     path = [goal]
-    while parent[path[-1]] >= 0:
-        path.append(parent[path[-1]])
+    while parent[path[-1]]:
+        path.append(parent[path[-1]] - 1)
     return np.array(path[::-1])
 
 

@@ -62,10 +62,11 @@ class Costmap:
         self.origin_m = np.asarray(origin_m, dtype=float)
         self.config = config
         self.occupied = np.zeros(shape, dtype=bool)
-        self._cost: np.ndarray | None = np.zeros(shape)
+        # the layers before the first inflate (no lethal cell) are made when first read
+        self._cost: np.ndarray | None = None
         self._lethal = np.zeros(shape, dtype=bool)
-        self.clearance = np.full(shape, math.inf)
-        self._finite_clearance = np.full(shape, 1e3)     # inf is not interpolable
+        self._clearance: FloatArray | None = None         # inf
+        self._finite_clearance: FloatArray | None = None  # 1e3: inf is not interpolable
 
     @classmethod
     def covering(cls, lower_m: ArrayLike, upper_m: ArrayLike, config: CostmapConfig) -> Costmap:
@@ -79,14 +80,18 @@ class Costmap:
 
     @property
     def cost(self) -> np.ndarray:
-        """The cost layer; after :meth:`inflate` it is computed when first read (the band's
-        rolling windows are read for their clearance only)."""
+        """The cost layer; it is computed when first read (the band's rolling windows are read
+        for their clearance only), in one array: each cell's c_max exp(-k c), 0 beyond the
+        free reach, LETHAL on the lethal cells."""
         if self._cost is None:
             c = self.config
-            decayed = c.max_free_cost * np.exp(-c.cost_scaling_1_m * self.clearance)
+            cost = np.multiply(-c.cost_scaling_1_m, self.clearance)
+            np.exp(cost, out=cost)
+            cost *= c.max_free_cost
             free_reach = c.inflation_radius_m - c.inscribed_radius_m
-            cost = np.where(self.clearance <= free_reach, decayed, 0.0)
-            self._cost = np.where(self._lethal, LETHAL, cost)
+            np.copyto(cost, 0.0, where=~(self.clearance <= free_reach))
+            np.copyto(cost, LETHAL, where=self._lethal)
+            self._cost = cost
         return self._cost
 
     @cost.setter
@@ -94,9 +99,18 @@ class Costmap:
         self._cost = value
 
     @property
+    def clearance(self) -> FloatArray:
+        """Distance (m) from each cell to the nearest lethal one; inf on a map without any."""
+        if self._clearance is None:
+            self._clearance = np.full(self.shape, math.inf)
+        return self._clearance
+
+    @property
     def clearance_grid(self) -> FloatArray:
         """The clearance layer as :meth:`clearance_at` interpolates it: 1e3 m in place of the
         inf of a map without a lethal cell (inf is not interpolable)."""
+        if self._finite_clearance is None:
+            self._finite_clearance = np.full(self.shape, 1e3)
         return self._finite_clearance
 
     @property
@@ -152,14 +166,12 @@ class Costmap:
         if footprint_r is None:
             distance = distance_cells(~self.occupied, c.resolution_m)
             lethal = distance <= c.inscribed_radius_m
-            self.clearance = distance - c.inscribed_radius_m
+            self._clearance = distance - c.inscribed_radius_m
         else:
             lethal = footprint_dilation(self.occupied, footprint_r, heading_rad, c.resolution_m)
-            self.clearance = distance_cells(~lethal, c.resolution_m)
-        if lethal.any():
-            self._finite_clearance = self.clearance        # distances to a cell: finite
-        else:
-            self._finite_clearance = np.full(self.shape, 1e3)
+            self._clearance = distance_cells(~lethal, c.resolution_m)
+        # distances to a cell are finite; without one, 1e3 is made when read
+        self._finite_clearance = self._clearance if lethal.any() else None
         self._lethal, self._cost = lethal, None
 
     def clearance_at(self, points_m: ArrayLike) -> FloatArray:
@@ -329,33 +341,36 @@ def distance_cells(free: np.ndarray, cell_m: float = 1.0) -> FloatArray:
 def _distance_cells(free: np.ndarray, cell_m: float) -> FloatArray:
     """Felzenszwalb & Huttenlocher, "Distance transforms of sampled functions" (2012), in
     integers. 1: g(i, j), the distance along column j to the nearest False cell (rows + cols,
-    farther than any cell, where the column has none). 2: along each row the distance is the
+    farther than any cell, where the column has none), kept (exact, in floats) in the output
+    array until row i is measured. 2: along each row the distance is the
     lower envelope of the parabolas f_k(j) = (j - k)^2 + g(i, k)^2; parabola q meets the
     envelope's last one, r, at z = num / den, num = f_q + q^2 - f_r - r^2, den = 2 (q - r) > 0,
     and intersections are compared by cross-multiplying (no division, no rounding). Of a run
     of False cells along the row only its ends are parabolas: to a cell outside the run an
     end is nearer than the cells within, and the cells within are at distance 0."""
     rows, cols = free.shape
-    g = np.empty((rows, cols), dtype=np.int64)
+    distance = np.empty((rows, cols))         # holds g until its row is measured
     for j in range(cols):
-        g[0, j] = rows + cols if free[0, j] else 0
+        distance[0, j] = rows + cols if free[0, j] else 0
     for i in range(1, rows):
         for j in range(cols):
-            g[i, j] = g[i - 1, j] + 1 if free[i, j] else 0
+            distance[i, j] = distance[i - 1, j] + 1 if free[i, j] else 0
     for i in range(rows - 2, -1, -1):
         for j in range(cols):
-            g[i, j] = min(g[i, j], g[i + 1, j] + 1)
-    distance = np.empty((rows, cols))
+            distance[i, j] = min(distance[i, j], distance[i + 1, j] + 1)
+    g = np.empty(cols, dtype=np.int64)        # g(i, k) along the row
     at = np.empty(cols, dtype=np.int64)       # the parabolas' columns k along the row
     f = np.empty(cols, dtype=np.int64)        # and their g(i, k)^2
     v = np.empty(cols, dtype=np.int64)        # the envelope's parabolas, left to right
     zn = np.empty(cols, dtype=np.int64)       # where each begins: zn[k] / zd[k]
     zd = np.empty(cols, dtype=np.int64)
     for i in range(rows):
+        for k in range(cols):
+            g[k] = int(distance[i, k])
         n = 0
         for k in range(cols):
-            if g[i, k] or k == 0 or k == cols - 1 or g[i, k - 1] or g[i, k + 1]:
-                at[n], f[n] = k, g[i, k] * g[i, k]
+            if g[k] or k == 0 or k == cols - 1 or g[k - 1] or g[k + 1]:
+                at[n], f[n] = k, g[k] * g[k]
                 n += 1
         k, v[0] = 0, 0
         for q in range(1, n):
@@ -370,7 +385,7 @@ def _distance_cells(free: np.ndarray, cell_m: float) -> FloatArray:
             v[k], zn[k], zd[k] = q, num, den
         last, k = k, 0
         for j in range(cols):
-            if not g[i, j]:
+            if not g[j]:
                 distance[i, j] = 0.0
                 continue
             while k < last and zn[k + 1] < j * zd[k + 1]:
