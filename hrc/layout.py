@@ -187,11 +187,14 @@ class Layout:
         """Segments (N, 2, 2) in W for ray casting: walls, columns, fixtures, then the cars
         (4 sides each, in the order of :meth:`cars_on_belt`) at belt position ``p_b_m``."""
         corners = self.cars_corners_w(self.cars_on_belt(p_b_m), p_b_m)
-        sides = np.empty((len(corners), 4, 2, 2))
+        static = self._static_segments_w
+        segments = np.empty((len(static) + 4 * len(corners), 2, 2))
+        segments[:len(static)] = static
+        sides = segments[len(static):].reshape(-1, 4, 2, 2)
         sides[:, :, 0] = corners
         sides[:, :3, 1] = corners[:, 1:]
         sides[:, 3, 1] = corners[:, 0]
-        return np.concatenate([self._static_segments_w, sides.reshape(-1, 2, 2)])
+        return segments
 
     def car_centres_w(self, indices: Sequence[int], p_b_m: float) -> FloatArray:
         """Centres (N, 2) in W of the cars ``indices``: Eq. 2, ``R(frame) (x_b_i, y_c) +
@@ -207,11 +210,15 @@ class Layout:
     def cars_corners_w(self, indices: Sequence[int], p_b_m: float) -> FloatArray:
         """:meth:`car_corners_w` of the cars ``indices``, shape (N, 4, 2), in one batch: the
         cars share the heading, so the corners about their centre are computed once."""
+        return self.car_centres_w(indices, p_b_m)[:, None, :] + self._car_corners_about_centre
+
+    @cached_property
+    def _car_corners_about_centre(self) -> FloatArray:
+        """A car's corners (4, 2) about its centre, turned to its heading in W."""
         cars = self.cars
         heading = Pose2D(0.0, 0.0, wrap_scalar(self.belt.frame_w.theta + cars.yaw_on_belt_rad))
         hl, hw = 0.5 * cars.car_length_m, 0.5 * cars.car_width_m
-        local = np.array(heading.transform_xy([(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)]))
-        return self.car_centres_w(indices, p_b_m)[:, None, :] + local
+        return np.array(heading.transform_xy([(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)]))
 
     def obstacle_circles_w(self) -> FloatArray:
         """No people in a bare layout (see :mod:`hrc.experiments.factory` for a worker)."""
