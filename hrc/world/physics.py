@@ -22,8 +22,10 @@ steering angle psi_i and drive rate theta_dot_i through::
 F and tau, about the body's centre (its centre of gravity), are what pymunk's
 ``apply_force_at_world_point`` would accumulate at the p_i; the world sets them as the body's
 force and torque, and pymunk steps (it clears both after every step, and nothing else pushes
-the body). ``wheel_forces_w`` is the mean F_i over the last step's substeps. The surface is
-read once, at construction.
+the body). The substep reads the body, sets its load and steps the space through the chipmunk
+C functions behind pymunk's Body properties and Space.step (pymunk-internal, one block below),
+not through pymunk's Python wrappers. ``wheel_forces_w`` is the mean F_i over the last step's
+substeps. The surface is read once, at construction.
 
 numba's disk cache of :func:`tyre_wrench` is keyed on this file only: after editing the kernels
 it calls (:mod:`navstack.surface`, :mod:`hrc.world.tyres`), delete the cache (``*.nbi``,
@@ -38,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 from numba import njit
+from pymunk._chipmunk_cffi import lib
 
 from hrc.world.actuators import ActuatorConfig, WheelActuators
 from hrc.world.tyres import TyreConfig, saturated_force
@@ -66,33 +69,49 @@ class WorldConfig(StrictConfig):
                               f"(the tyre law is stiff), got {self.dt_s / self.substeps:g} s")
 
 
-# The properties' own accessors, and Space.step: through an instance, ``body.force = ...`` and
-# ``body.position`` would first go through pymunk's typing shim (a Python-level
-# ``__setattr__``, and a ``__getattr__`` that slows every lookup), at every substep.
-_POSITION = pymunk.Body.position.fget
-_ANGLE = pymunk.Body.angle.fget
-_VELOCITY = pymunk.Body.velocity.fget
-_ANGULAR_VELOCITY = pymunk.Body.angular_velocity.fget
-_SET_FORCE = pymunk.Body.force.fset
-_SET_TORQUE = pymunk.Body.torque.fset
-_SPACE_STEP = pymunk.Space.step
+# pymunk-internal, relied on as of pymunk 7.4.0: the chipmunk C functions (pymunk's cffi
+# ``lib``) behind Body.position, .angle, .velocity, .angular_velocity, the .force and .torque
+# setters, and Space.step, called on the body's and space's C handles. At every substep
+# pymunk's Python wrappers (Vec2d results, typing shim, Space.step's bookkeeping) cost more
+# than the tyre kernel. Space.step's own bookkeeping (deferred adds and removes, post-step
+# callbacks, a first check of the bodies' mass and moment) has nothing to do here: the world's
+# space holds the robot alone (positive mass and moment by its config), with no collision
+# handlers (when it gets some, the world must step through Space.step).
+# tests/hrc/test_world.py checks these calls against the public API, bit for bit.
+_GET_POSITION = lib.cpBodyGetPosition
+_GET_ANGLE = lib.cpBodyGetAngle
+_GET_VELOCITY = lib.cpBodyGetVelocity
+_GET_ANGULAR_VELOCITY = lib.cpBodyGetAngularVelocity
+_SET_FORCE = lib.cpBodySetForce
+_SET_TORQUE = lib.cpBodySetTorque
+_SPACE_STEP = lib.cpSpaceStep
+
+
+def _c_handle(pymunk_object: pymunk.Body | pymunk.Space) -> object:
+    """The chipmunk object (cffi pointer) behind a pymunk Body or Space (pymunk-internal)."""
+    return pymunk_object._body if isinstance(pymunk_object, pymunk.Body) else pymunk_object._space
 
 
 def box_inertia_kg_m2(mass_kg: float, length_m: float, width_m: float) -> float:
     return mass_kg * (length_m**2 + width_m**2) / 12.0
 
 
+# The fixed tyre model of a world, as one kernel argument: wheel steering axes in R (N, 2),
+# wheel radius, slip stiffness C, friction limit mu N per wheel, contact patch length L, and
+# the surface's BeltArrays (strips, knots).
+TyreModel = tuple[FloatArray, float, float, float, float, FloatArray, FloatArray]
+
+
 @njit(cache=True)
-def tyre_wrench(wheel_xy: FloatArray, wheel_radius_m: float, stiffness_n_s_m: float,
-                limit_n: float, patch_length_m: float, strips: FloatArray, knots: FloatArray,
-                t_s: float, x: float, y: float, theta: float, vx: float, vy: float,
-                omega: float, wheel_states: FloatArray, k: int, weight: float,
+def tyre_wrench(tyre_model: TyreModel, t_s: float, x: float, y: float, theta: float, vx: float,
+                vy: float, omega: float, wheel_states: FloatArray, k: int, weight: float,
                 mean_forces_w: FloatArray) -> tuple[tuple[float, float], float]:
     """The tyres' force (F_x, F_y) in W and torque about the body's centre at t_s (the
     module's equations), with the body at (x, y, theta) moving at (vx, vy, omega) and the
     wheels at ``wheel_states[k]`` (2, wheels): steering angles, drive rates; adds each F_i
-    times ``weight`` (1 / substeps: the step's mean) to row i of ``mean_forces_w``. The belts
-    are the surface's ``BeltArrays``; the friction limit is ``limit_n`` = mu N per wheel."""
+    times ``weight`` (1 / substeps: the step's mean) to row i of ``mean_forces_w``."""
+    wheel_xy, wheel_radius_m, stiffness_n_s_m, limit_n, patch_length_m, strips, knots = \
+        tyre_model
     floor_velocities = belt_velocities(strips, knots, t_s)
     c, s = math.cos(theta), math.sin(theta)
     fx = fy = torque = 0.0
@@ -144,20 +163,23 @@ class MovingFloorWorld:
         self.wheel_forces_w = np.zeros((wheels, 2))
         self._wheel_states = np.empty((config.substeps, 2, wheels))  # per substep, each step
         tyres = config.tyres
-        self._tyre_model = (np.array(geometry.wheel_xy_m, dtype=float),
-                            float(geometry.wheel_radius_m), float(tyres.slip_stiffness_n_s_m),
-                            float(tyres.friction_coefficient * self._normal_load_n),
-                            float(tyres.contact_patch_length_m), *surface.belt_arrays)
+        self._tyre_model: TyreModel = (
+            np.array(geometry.wheel_xy_m, dtype=float), float(geometry.wheel_radius_m),
+            float(tyres.slip_stiffness_n_s_m),
+            float(tyres.friction_coefficient * self._normal_load_n),
+            float(tyres.contact_patch_length_m), *surface.belt_arrays)
+        self._c_body, self._c_space = _c_handle(self.body), _c_handle(self.space)
 
     @property
     def pose_w(self) -> Pose2D:
-        x, y = _POSITION(self.body)
-        return Pose2D(x, y, math.remainder(_ANGLE(self.body), 2 * math.pi))
+        position = _GET_POSITION(self._c_body)
+        return Pose2D(position.x, position.y,
+                      math.remainder(_GET_ANGLE(self._c_body), 2 * math.pi))
 
     @property
     def twist_w(self) -> Twist2D:
-        vx, vy = _VELOCITY(self.body)
-        return Twist2D(float(vx), float(vy), float(_ANGULAR_VELOCITY(self.body)))
+        velocity = _GET_VELOCITY(self._c_body)
+        return Twist2D(velocity.x, velocity.y, _GET_ANGULAR_VELOCITY(self._c_body))
 
     def wheel_positions_w(self) -> FloatArray:
         """Contact points (steering axes) in W, shape (4, 2)."""
@@ -176,13 +198,13 @@ class MovingFloorWorld:
         wheel_states = self._wheel_states
         self.actuators.advance(steer_rate_cmd_rad_s, drive_rate_cmd_rad_s, sub_dt, wheel_states)
         mean_forces = np.zeros(self.wheel_forces_w.shape)
-        body, space, tyre_model = self.body, self.space, self._tyre_model
+        body, space, tyre_model, t_s = self._c_body, self._c_space, self._tyre_model, self.t_s
         for k in range(c.substeps):
-            x, y = _POSITION(body)
-            vx, vy = _VELOCITY(body)
-            force, torque = tyre_wrench(*tyre_model, self.t_s + k * sub_dt, x, y, _ANGLE(body),
-                                        vx, vy, _ANGULAR_VELOCITY(body), wheel_states, k,
-                                        weight, mean_forces)
+            position, velocity = _GET_POSITION(body), _GET_VELOCITY(body)
+            force, torque = tyre_wrench(tyre_model, t_s + k * sub_dt, position.x, position.y,
+                                        _GET_ANGLE(body), velocity.x, velocity.y,
+                                        _GET_ANGULAR_VELOCITY(body), wheel_states, k, weight,
+                                        mean_forces)
             _SET_FORCE(body, force)
             _SET_TORQUE(body, torque)
             _SPACE_STEP(space, sub_dt)

@@ -131,7 +131,7 @@ def test_tyre_wrench_is_the_law_at_each_contact_point(patch_m):
         forces, loaded = _wrench_reference(world, t, *states[1].tolist())
         (x, y), (vx, vy) = world.body.position, world.body.velocity
         mean_forces = np.full((4, 2), 3.0)
-        force, torque = tyre_wrench(*world._tyre_model, t, x, y, theta, vx, vy,
+        force, torque = tyre_wrench(world._tyre_model, t, x, y, theta, vx, vy,
                                     world.body.angular_velocity, states, 1, 0.25, mean_forces)
         np.testing.assert_allclose(mean_forces, 3.0 + 0.25 * np.array(forces), rtol=0.0,
                                    atol=1e-9)                                      # N
@@ -164,3 +164,34 @@ def test_a_run_is_the_law_stepped_by_pymunk():
     assert world.pose_w.distance_to(reference.pose_w) < 1e-9             # m
     assert abs(world.pose_w.theta - reference.pose_w.theta) < 1e-9      # rad
     assert world.pose_w.distance_to(Pose2D(-0.5, -1.0, 0.4)) > 3.0     # it has gone places
+
+
+def test_chipmunk_calls_are_pymunks_public_api_bit_for_bit():
+    """The world reads and loads its body, and steps its space, through chipmunk's C functions
+    (pymunk-internal, see physics.py): the same floats as Body's properties and Space.step,
+    with the substep loop written out through the public API."""
+    worlds = [MovingFloorWorld(WorldConfig(dt_s=0.005, substeps=4), ROB_AT_WORK_3,
+                               _two_belts(), Pose2D(-0.5, -1.0, 0.4), np.random.default_rng(0),
+                               initial_twist_w=Twist2D(0.1, -0.2, 0.3))
+              for _ in range(2)]
+    world, reference = worlds
+    body, states, sub_dt = reference.body, reference._wheel_states, 0.005 / 4
+    for step in range(600):
+        steer_cmd, drive_cmd = np.full(4, 0.4 if step < 300 else -0.3), np.full(4, 9.0)
+        world.step(steer_cmd, drive_cmd)
+        reference.actuators.advance(steer_cmd, drive_cmd, sub_dt, states)
+        mean_forces = np.zeros((4, 2))
+        for k in range(4):
+            (x, y), (vx, vy) = body.position, body.velocity
+            body.force, body.torque = tyre_wrench(
+                reference._tyre_model, reference.t_s + k * sub_dt, x, y, body.angle, vx, vy,
+                body.angular_velocity, states, k, 0.25, mean_forces)
+            reference.space.step(sub_dt)
+        reference.t_s += 0.005
+        assert world.wheel_forces_w.tolist() == mean_forces.tolist()
+    assert (*world.body.position, world.body.angle) == (*body.position, body.angle)
+    assert (*world.body.velocity, world.body.angular_velocity) == \
+        (*body.velocity, body.angular_velocity)
+    assert world.pose_w == Pose2D(*body.position, math.remainder(body.angle, 2 * math.pi))
+    assert world.twist_w == Twist2D(*body.velocity, body.angular_velocity)
+    assert world.pose_w.distance_to(Pose2D(-0.5, -1.0, 0.4)) > 1.0     # it has gone places
