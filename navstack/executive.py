@@ -43,7 +43,7 @@ import numpy as np
 
 from navstack.config import StrictConfig, param
 from navstack.errors import PlanningError
-from navstack.geometry import FloatArray, Pose2D, Twist2D, norm_xy, wrap_scalar
+from navstack.geometry import Pose2D, Twist2D, norm_xy, wrap_scalar
 from navstack.map import CarLine
 from navstack.planning.navigator import FloorDisplacement, Navigator, Obstacles
 from navstack.tracking import TrackerConfig, track
@@ -158,10 +158,12 @@ class Executive:
         assert goal_i is not None
         return self.cars.car_pose_w(self.current.car, p_b_m).compose(goal_i)
 
-    def goal_velocity_w(self, obs: Observation, phase: str | None = None) -> FloatArray:
+    def goal_velocity_w(self, obs: Observation, phase: str | None = None) -> tuple[float, float]:
+        """u (m/s in W): the belt velocity the car, and a goal on it, moves with."""
         if (phase or self.phase) in ("to_start", "wait"):
-            return np.zeros(2)
-        return obs.belt_speed_m_s * self.cars.belt.direction_w
+            return 0.0, 0.0
+        x, y = self.cars.belt.direction_w.tolist()
+        return obs.belt_speed_m_s * x, obs.belt_speed_m_s * y
 
     @property
     def current(self) -> Iteration:
@@ -277,8 +279,8 @@ class Executive:
             self._velocity_w = velocity
         omega = self.config.tracker.heading_gain_1_s * \
             wrap_scalar(self._travel_heading - obs.pose_w.theta)
-        return Twist2D(float(self._velocity_w[0]), float(self._velocity_w[1]),
-                       float(omega)).rotated(-obs.pose_w.theta)
+        vx, vy = self._velocity_w.tolist()
+        return Twist2D(vx, vy, float(omega)).rotated(-obs.pose_w.theta)
 
     def _belt_carry(self, obs: Observation) -> FloorDisplacement:
         """How far the belt carried each point since the last local cycle (0 off the belt)."""
@@ -291,9 +293,8 @@ class Executive:
         return abs(wrap_scalar(goal.theta - obs.pose_w.theta)) <= \
             math.radians(self.config.heading_tolerance_deg)
 
-    def _keep_station(self, obs: Observation, goal: Pose2D, u: FloatArray) -> Twist2D:
-        return track(goal, Twist2D(float(u[0]), float(u[1]), 0.0), obs.pose_w,
-                     self.config.tracker)
+    def _keep_station(self, obs: Observation, goal: Pose2D, u: tuple[float, float]) -> Twist2D:
+        return track(goal, Twist2D(u[0], u[1], 0.0), obs.pose_w, self.config.tracker)
 
     def _arrived(self, obs: Observation) -> None:
         if self.phase == "to_start":

@@ -152,10 +152,10 @@ class ElasticBand:
         bubbles = pin_ends(self._bubbles, robot, goal)
         probes = _probe_points(bubbles, cfg.gradient_step_m)
         for _ in range(cfg.iterations):
-            rho = _field(clearance, probes).reshape(5, -1)
+            rho = _field_values(clearance, probes).reshape(5, -1)     # NaN: in the kernel
             probes = _moved_probes(bubbles, rho, True, *forces)
             if not len(probes):        # a gap to fill first: fill it, probe again, then move
-                bubbles, _ = self._insert(bubbles, rho[0], clearance)
+                bubbles, _ = self._insert(bubbles, _nan_as_blocked(rho[0]), clearance)
                 probes = _moved_probes(bubbles, self._probe(bubbles, clearance), False, *forces)
             bubbles = probes[:len(bubbles)]
         rho_b = _field(clearance, bubbles)
@@ -219,10 +219,15 @@ def _point(xy: ArrayLike, name: str) -> FloatArray:
 
 def _field(clearance: ClearanceField, points: FloatArray) -> FloatArray:
     """The field at points (N, 2); +inf (no obstacle in range) stays, NaN counts as blocked."""
+    return _nan_as_blocked(_field_values(clearance, points))
+
+
+def _field_values(clearance: ClearanceField, points: FloatArray) -> FloatArray:
+    """The field's values at points (N, 2), as it gives them (NaN included)."""
     rho = np.asarray(clearance(points), dtype=float).reshape(-1)
     if rho.shape != (len(points),):
         raise ValueError(f"clearance field: expected {len(points)} values, got {rho.shape}")
-    return _nan_as_blocked(rho)
+    return rho
 
 
 # ---------------------------------------------------------------------- kernels
@@ -266,12 +271,13 @@ def _probe_points(bubbles: FloatArray, h: float) -> FloatArray:
 
 
 @njit(cache=True)
-def _nan_as_blocked(rho: FloatArray) -> FloatArray:
-    """A copy of rho with NaN replaced by 0."""
+def _nan_as_blocked(rho: np.ndarray) -> np.ndarray:
+    """A copy of rho (any shape) with NaN replaced by 0."""
     out = rho.copy()
-    for i in range(len(out)):
-        if math.isnan(out[i]):
-            out[i] = 0.0
+    flat = out.reshape(-1)
+    for i in range(len(flat)):
+        if math.isnan(flat[i]):
+            flat[i] = 0.0
     return out
 
 
@@ -281,7 +287,8 @@ def _moved_probes(bubbles: FloatArray, rho: FloatArray, split_first: bool, k_c: 
                   o: float) -> FloatArray:
     """One force iteration (:func:`_move`) and the probes of the moved band
     (:func:`_probe_points`: its first N rows are the moved bubbles); none if ``split_first``
-    and a gap must be split first (:func:`_gaps_to_split`)."""
+    and a gap must be split first (:func:`_gaps_to_split`). NaN in rho counts as blocked."""
+    rho = _nan_as_blocked(rho)
     if split_first and len(_gaps_to_split(bubbles, rho[0], o, r_max, r_min)):
         return np.empty((0, 2))
     return _probe_points(_move(bubbles, rho, k_c, k_r, rho_0, h, r_min, r_max, s), h)
