@@ -92,13 +92,6 @@ def returns_r(ranges_m: FloatArray, directions_r: FloatArray, mount_x_m: float,
     return beams, points
 
 
-@njit(cache=True)
-def _return_points_r(ranges_m: FloatArray, directions_r: FloatArray, mount_x_m: float,
-                     mount_y_m: float) -> FloatArray:
-    """The hit points of :func:`returns_r`."""
-    return returns_r(ranges_m, directions_r, mount_x_m, mount_y_m)[1]
-
-
 @dataclass(frozen=True)
 class LaserMount:
     """Pose of a scanner frame S in R: position in m, yaw of the central beam in rad."""
@@ -149,7 +142,7 @@ class LaserScan:
 
     def returns_r(self, mount: LaserMount) -> FloatArray:
         """The hit points (n, 2) in R, m, of the beams with a return, in scan order."""
-        return _return_points_r(self.ranges_m, self.directions_r(mount), mount.x_m, mount.y_m)
+        return returns_r(self.ranges_m, self.directions_r(mount), mount.x_m, mount.y_m)[1]
 
 
 @dataclass(frozen=True)
