@@ -71,14 +71,29 @@ def test_tyre_force_saturates_at_friction_limit():
 
 
 def test_world_is_deterministic_for_a_seed():
-    def run() -> tuple[float, float, float]:
+    """The wheel encoders draw from the world's generator: a seed fixes every reading (and the
+    odometry-like feedback loop built on them), another seed changes them."""
+    def run(seed: int) -> tuple[tuple[float, float, float], np.ndarray]:
         world = MovingFloorWorld(WorldConfig(), ROB_AT_WORK_3, _belt_surface(), Pose2D(0, 0, 0),
-                                 np.random.default_rng(7))
+                                 np.random.default_rng(seed))
+        readings = []
+        drive = np.full(4, 2.0)
         for _ in range(100):
-            world.step(np.full(4, 0.2), np.full(4, 2.0))
+            wheels = world.measure_wheels()
+            readings.append(wheels.drive_rate_rad_s)
+            # feed the noisy reading back, so the noise reaches the trajectory too
+            world.step(np.full(4, 0.2), drive + 0.5 * (2.0 - wheels.drive_rate_rad_s))
         p = world.pose_w
-        return p.x, p.y, p.theta
-    assert run() == run()
+        return (p.x, p.y, p.theta), np.array(readings)
+
+    pose_a, readings_a = run(7)
+    pose_b, readings_b = run(7)
+    pose_c, readings_c = run(8)
+    assert pose_a == pose_b and np.array_equal(readings_a, readings_b)
+    assert not np.array_equal(readings_a, readings_c)
+    assert pose_a != pose_c
+    # the readings are noisy about the true rate, not constant
+    assert 1e-3 < float(np.std(readings_a[50:] - readings_c[50:])) < 0.1
 
 
 def test_box_inertia_of_rob_at_work_footprint():
