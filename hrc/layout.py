@@ -146,6 +146,7 @@ class Layout:
     goal_b_i: Pose2D | None = None      # Goal-B in I (far side of the car), optional
     human_goals: tuple[HumanGoal, ...] = ()
     source: Path | None = None
+    downstream_limit_x_b_m: float = math.inf   # the station ends here along the line (x_B)
 
     @property
     def boxes(self) -> tuple[Box, ...]:
@@ -509,13 +510,21 @@ class _Fixture(_Box):
 
 
 @dataclass(frozen=True, kw_only=True)
+class _Station(StrictConfig):
+    downstream_limit_x_b_m: float = _required(
+        unit="m", ge=-10 * _COORD, le=10 * _COORD,
+        doc="x_B where the next station begins: the robot never goes past it")
+
+
+@dataclass(frozen=True, kw_only=True)
 class _HumanGoal(StrictConfig):
     name: str = _required()
     x_m: float = _required(unit="m", ge=-_COORD, le=_COORD)
     y_m: float = _required(unit="m", ge=-_COORD, le=_COORD)
 
 
-_TABLES = {"belt": True, "cars": True, "start": True, "goal_a": True, "goal_b": False}
+_TABLES = {"belt": True, "cars": True, "start": True, "goal_a": True, "goal_b": False,
+           "station": False}
 _ARRAYS = ("walls", "columns", "fixtures", "human_goals")
 
 
@@ -615,12 +624,15 @@ def load_layout(path: str | Path, geometry: SwerveGeometry = ROB_AT_WORK_3) -> L
     humans = [(k, _table(_HumanGoal, t, source, k)) for k, t in _array(data, "human_goals",
                                                                          source)]
     poses = {key: _pose(_table(_Pose, data[key], source, key))
-             for key in _TABLES if key not in ("belt", "cars") and key in data}
+             for key in _TABLES if key not in ("belt", "cars", "station") and key in data}
+    station = _table(_Station, data["station"], source, "station") if "station" in data \
+        else None
 
     layout = Layout(root.name, walls, root.wall_thickness_m,
                     tuple(b for _, b in boxes["columns"]), tuple(b for _, b in boxes["fixtures"]),
                     belt, cars, poses["start"], poses["goal_a"], poses.get("goal_b"),
-                    tuple(HumanGoal(h.name, h.x_m, h.y_m) for _, h in humans), path)
+                    tuple(HumanGoal(h.name, h.x_m, h.y_m) for _, h in humans), path,
+                    math.inf if station is None else station.downstream_limit_x_b_m)
     _check_placement(layout, source, walls_cfg, boxes["columns"] + boxes["fixtures"], humans,
                      geometry)
     return layout
@@ -674,6 +686,12 @@ def _check_placement(layout: Layout, source: str, walls_cfg: list[tuple[str, _Wa
                               f"({where}) is not wholly on belt '{layout.belt.name}' "
                               f"(0 <= y_B <= {layout.belt.width_m:g} m); expected {label} on "
                               f"the belt")
+        x_b = float(layout.belt.to_belt_frame(poly)[:, 0].max())
+        if x_b >= layout.downstream_limit_x_b_m:
+            raise ConfigError(f"{source}: station.downstream_limit_x_b_m: expected a limit "
+                              f"downstream of the robot footprint at {label} (x_B up to "
+                              f"{x_b:.3g} m{' with car 0 at p_b = 0' if on_belt else ''}), "
+                              f"got {layout.downstream_limit_x_b_m:g}")
         if not on_belt and _convex_overlap(poly, belt_poly):
             raise ConfigError(f"{source}: {key}: the robot footprint ({size}) at {label} "
                               f"({where}) lies on belt '{layout.belt.name}'; expected {label} "

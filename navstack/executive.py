@@ -31,7 +31,22 @@ Exceptions, which keep the phase and hold the robot:
 
 To *hold* on a moving floor is to move with the floor under the robot (v^W = the sensed floor
 velocity at its centre, no rotation): locked wheels do the same, so nothing scrubs, and the
-robot keeps its place relative to the cars beside it.
+robot keeps its place relative to the cars beside it. But the floor carries it down the line,
+out of the station, so a hold that rides the belt is bounded (nav2's recovery behaviours are
+the model): after ``max_belt_hold_s``, or as soon as the robot's centre comes within
+``limit_margin_m`` of the station's downstream limit x_B (a layout value: the next station
+begins there), the robot *recovers*::
+
+    any leg -> recover (static floor beside the belt, or Start) -> the leg again, or give up
+
+The ``recover`` leg goes through the normal planner to a goal on the static floor (beside the
+belt near Start, else Start itself), which also backs the robot off a person it was waiting
+for. Back on the static floor, the interrupted leg is taken up again if the car's time in the
+station still allows it (a task cut short is redone); otherwise, or after ``max_recoveries``
+recoveries, the iteration is given up as ``aborted: <reason>``. Where no recovery route exists
+right now, or the hold is a safe stop, the robot stands still in W instead of riding on
+(Algorithm 1 cancels the belt under the wheels), so it is never carried past the limit.
+Every recovery is an event of the iteration, with its reason.
 """
 
 from __future__ import annotations
@@ -48,8 +63,9 @@ from navstack.map import CarLine
 from navstack.planning.navigator import FloorDisplacement, Navigator, Obstacles
 from navstack.tracking import TrackerConfig, track
 
-PHASES = ("wait", "to_a", "task_a", "to_b", "task_b", "to_start")
-NAVIGATING = ("to_a", "to_b", "to_start")
+PHASES = ("wait", "to_a", "task_a", "to_b", "task_b", "to_start", "recover")
+NAVIGATING = ("to_a", "to_b", "to_start", "recover")
+_LEG_OF_TASK = {"task_a": "to_a", "task_b": "to_b"}    # the leg that leads to each task
 
 
 @dataclass(frozen=True)
@@ -73,6 +89,19 @@ class ExecutiveConfig(StrictConfig):
     max_position_sigma_m: float = param(0.05, gt=0.0, le=10.0, unit="m")
     local_rate_hz: float = param(20.0, gt=0.0, le=1000.0, unit="Hz",
                                  doc="Elastic Band cycles per second")
+    max_belt_hold_s: float = param(8.0, gt=0.0, le=10.0, unit="s",
+                                   doc="longest hold riding the belt; then recover off it")
+    limit_margin_m: float = param(1.0, ge=0.6, le=10.0, unit="m",
+                                  doc="recover when the centre is this near the downstream "
+                                      "limit: half the footprint diagonal (0.59 m) + braking")
+    retreat_offset_m: float = param(0.9, ge=0.6, le=10.0, unit="m",
+                                    doc="recovery goal: the centre this far off the belt's "
+                                        "near edge, on the static floor")
+    retreat_span_m: float = param(1.5, ge=0.0, le=50.0, unit="m",
+                                  doc="recovery goal: at most this far from Start along the "
+                                      "line")
+    max_recoveries: int = param(2, ge=0, le=100,
+                                doc="recoveries in an iteration before its task is given up")
     tracker: TrackerConfig = TrackerConfig()
 
 
@@ -105,9 +134,10 @@ class Iteration:
     task_started_s: float | None = None
     task_ended_s: float | None = None
     returned_s: float | None = None
-    outcome: str = "running"              # completed | skipped: ... | running
+    outcome: str = "running"              # completed | skipped: ... | aborted: ... | running
     blocked: int = 0
     safe_stops: int = 0
+    recoveries: int = 0
 
     @property
     def task_time_s(self) -> float | None:
@@ -119,13 +149,15 @@ class Executive:
 
     def __init__(self, cars: CarLine, start_w: Pose2D, goal_a_i: Pose2D,
                  goal_b_i: Pose2D | None, navigator: Navigator, config: ExecutiveConfig,
-                 goal_b_every: int = 0) -> None:
+                 goal_b_every: int = 0, downstream_limit_x_b_m: float = math.inf) -> None:
         self.cars, self.start_w = cars, start_w
+        self.downstream_limit_x_b_m = downstream_limit_x_b_m
         self.goal_a_i, self.goal_b_i = goal_a_i, goal_b_i
         self.navigator, self.config = navigator, config
         self.goal_b_every = goal_b_every
         self.phase = "wait"
         self.hold_reason: str | None = None      # blocked | safe_stop | None
+        self.hold_mode: str | None = None        # this cycle: ride (the floor) | stand (in W)
         self.iterations: list[Iteration] = []
         self.next_car = self._first_car()
         self._velocity_w = np.zeros(2)
@@ -138,6 +170,9 @@ class Executive:
         self._hold_since_s = 0.0
         self._healthy_since_s: float | None = None
         self._last_t_s: float | None = None
+        self._belt_hold_since_s: float | None = None
+        self._resume = "to_start"                  # the leg a recovery takes up again
+        self._retreat_w = start_w                  # the recovery's goal
 
     # ------------------------------------------------------------------ geometry
 
@@ -154,13 +189,15 @@ class Executive:
         phase = phase or self.phase
         if phase in ("to_start", "wait"):
             return self.start_w
+        if phase == "recover":
+            return self._retreat_w
         goal_i = self.goal_a_i if phase in ("to_a", "task_a") else self.goal_b_i
         assert goal_i is not None
         return self.cars.car_pose_w(self.current.car, p_b_m).compose(goal_i)
 
     def goal_velocity_w(self, obs: Observation, phase: str | None = None) -> tuple[float, float]:
         """u (m/s in W): the belt velocity the car, and a goal on it, moves with."""
-        if (phase or self.phase) in ("to_start", "wait"):
+        if (phase or self.phase) in ("to_start", "wait", "recover"):
             return 0.0, 0.0
         x, y = self.cars.belt.direction_w.tolist()
         return obs.belt_speed_m_s * x, obs.belt_speed_m_s * y
@@ -172,6 +209,13 @@ class Executive:
     # ------------------------------------------------------------------ the cycle
 
     def step(self, obs: Observation) -> Twist2D:
+        self.hold_mode = None
+        twist = self._step(obs)
+        if self.hold_mode is None:
+            self._belt_hold_since_s = None
+        return twist
+
+    def _step(self, obs: Observation) -> Twist2D:
         dt = 0.0 if self._last_t_s is None else obs.t_s - self._last_t_s
         self._last_t_s = obs.t_s
         if obs.obstacles is not None:
@@ -180,6 +224,11 @@ class Executive:
             self.current.navigation_time_s += dt
         if self.phase == "wait":
             return self._wait(obs)
+        if self._car_gone(obs):
+            self._finish(f"aborted: the car left the station before the "
+                         f"{'Goal-B ' if self._leg in ('to_b', 'task_b') else ''}task ended", obs)
+        if self.phase != "recover" and self._near_downstream_limit(obs):
+            self._recover("near the station's downstream limit", obs)
         if self._must_stop(obs):
             return self._hold(obs)
         if self.hold_reason is not None and not self._release(obs):
@@ -213,7 +262,7 @@ class Executive:
             work += c.task_b_duration_s
         travel = 0.0
         if include_travel:
-            goal = self.goal_w(obs.p_b_m, "to_a")
+            goal = self.goal_w(obs.p_b_m, "to_b" if self.phase == "to_b" else "to_a")
             distance = norm_xy(goal.x - obs.pose_w.x, goal.y - obs.pose_w.y)
             travel = distance / c.planning_speed_m_s
         if obs.belt_speed_m_s <= 1e-3:
@@ -231,11 +280,20 @@ class Executive:
 
     def _finish(self, outcome: str, obs: Observation) -> None:
         """Record the outcome; back to Start (or, when there already, wait for a car)."""
-        self.current.outcome = outcome
-        self.current.events.append((obs.t_s, outcome))
+        self._record_outcome(outcome, obs)
         if self.phase == "wait":
             return
         self._enter("to_start", obs)
+
+    def _record_outcome(self, outcome: str, obs: Observation) -> None:
+        self.current.outcome = outcome
+        self.current.events.append((obs.t_s, outcome))
+
+    def end_run(self, t_s: float, reason: str) -> None:
+        """The run stops here: an iteration still under way is aborted with ``reason``."""
+        if self.iterations and self.current.outcome == "running":
+            self.current.outcome = f"aborted: {reason}"
+            self.current.events.append((t_s, self.current.outcome))
 
     def _back_at_start(self, obs: Observation) -> None:
         if self.current.outcome == "running":
@@ -247,17 +305,23 @@ class Executive:
     # ------------------------------------------------------------------ navigation
 
     def _replan(self, obs: Observation) -> bool:
-        goal = self.goal_w(obs.p_b_m)
-        try:
-            self.navigator.plan(obs.pose_w.position, goal.position, self.goal_velocity_w(obs),
-                                self._newest, obs.pose_w.theta)
-        except PlanningError:
-            self._start_hold("blocked", obs)
-            return False
-        self._travel_heading = obs.pose_w.theta
-        self._next_local_s = -math.inf
-        self._last_local_s = None
-        return True
+        """A new global plan for the leg (for a recovery: to the first retreat goal that has
+        one); none is a blocked hold."""
+        goals = self._retreat_goals(obs) if self.phase == "recover" else \
+            [self.goal_w(obs.p_b_m)]
+        for goal in goals:
+            try:
+                self.navigator.plan(obs.pose_w.position, goal.position,
+                                    self.goal_velocity_w(obs), self._newest, obs.pose_w.theta)
+            except PlanningError:
+                continue
+            self._retreat_w = goal if self.phase == "recover" else self._retreat_w
+            self._travel_heading = obs.pose_w.theta
+            self._next_local_s = -math.inf
+            self._last_local_s = None
+            return True
+        self._start_hold("blocked", obs)
+        return False
 
     def _navigate(self, obs: Observation) -> Twist2D:
         goal = self.goal_w(obs.p_b_m)
@@ -299,6 +363,9 @@ class Executive:
     def _arrived(self, obs: Observation) -> None:
         if self.phase == "to_start":
             self._back_at_start(obs)
+            return
+        if self.phase == "recover":
+            self._after_recovery(obs)
             return
         x_car = self.car_x_b_m(self.current.car, obs.p_b_m)
         if self.phase == "to_a" and not self._car_can_be_served(obs, x_car, False):
@@ -364,5 +431,80 @@ class Executive:
         return True
 
     def _hold(self, obs: Observation) -> Twist2D:
+        """Ride the floor; on the belt for at most ``max_belt_hold_s`` and never near the
+        downstream limit: then a blocked robot recovers, and one that cannot (a safe stop,
+        or no route off the belt right now) stands still in W."""
+        if obs.touches_belt:
+            if self._belt_hold_since_s is None:
+                self._belt_hold_since_s = obs.t_s
+            held_s = obs.t_s - self._belt_hold_since_s
+            if held_s >= self.config.max_belt_hold_s - 1e-6 or self._near_downstream_limit(obs):
+                if self.phase != "recover" and self.hold_reason == "blocked":
+                    self._recover(f"blocked for {held_s:.1f} s on the belt", obs)
+                    if self.hold_reason is None:
+                        return self._navigate(obs)
+                self.hold_mode = "stand"
+                return Twist2D()
+        self.hold_mode = "ride"
         vx, vy = obs.floor_velocity_w
         return Twist2D(float(vx), float(vy), 0.0).rotated(-obs.pose_w.theta)
+
+    # ------------------------------------------------------------------ recovery
+
+    @property
+    def _leg(self) -> str:
+        """The leg or task under way; during a recovery, the one it will take up again."""
+        return self._resume if self.phase == "recover" else self.phase
+
+    def _car_gone(self, obs: Observation) -> bool:
+        """Whether the car left the station while its task was still to come (a task under
+        way checks this itself)."""
+        return self.current.outcome == "running" and self._leg in ("to_a", "to_b") and \
+            self.car_x_b_m(self.current.car, obs.p_b_m) > self.config.station_exit_x_b_m
+
+    def _near_downstream_limit(self, obs: Observation) -> bool:
+        """Whether the robot is on the belt with its centre within ``limit_margin_m`` of the
+        station's downstream limit."""
+        belt = self.cars.belt
+        dx, dy = belt.direction_w.tolist()
+        x_b = (obs.pose_w.x - belt.frame_w.x) * dx + (obs.pose_w.y - belt.frame_w.y) * dy
+        return obs.touches_belt and \
+            x_b >= self.downstream_limit_x_b_m - self.config.limit_margin_m
+
+    def _recover(self, why: str, obs: Observation) -> None:
+        """Leave the belt for the static floor (phase ``recover``), to take the interrupted
+        leg up again from there, or give the task up after ``max_recoveries``."""
+        it = self.current
+        it.recoveries += 1
+        it.events.append((obs.t_s, f"recovery: {why}"))
+        self._resume = _LEG_OF_TASK.get(self.phase, self.phase)
+        if it.recoveries > self.config.max_recoveries and it.outcome == "running":
+            self._record_outcome(f"aborted: {why}, after {self.config.max_recoveries} "
+                                 f"recoveries", obs)
+        self.hold_reason = None
+        self._enter("recover", obs)
+
+    def _retreat_goals(self, obs: Observation) -> list[Pose2D]:
+        """Where a recovery may go, nearest first: beside the belt's near edge (at the
+        robot's x_B, within ``retreat_span_m`` of Start's), then Start."""
+        belt, c = self.cars.belt, self.config
+        (x_b, _), (start_x_b, _) = belt.to_belt_frame([obs.pose_w.position,
+                                                        self.start_w.position]).tolist()
+        x_b = min(max(x_b, start_x_b - c.retreat_span_m), start_x_b + c.retreat_span_m)
+        beside = belt.frame_w.transform(np.array([[x_b, -c.retreat_offset_m]]))[0]
+        return [Pose2D(float(beside[0]), float(beside[1]), self.start_w.theta), self.start_w]
+
+    def _after_recovery(self, obs: Observation) -> None:
+        """Off the belt: take the interrupted leg up again if the car's time in the station
+        still allows it, else give the task up."""
+        self.current.events.append((obs.t_s, "recovered"))
+        leg = self._resume if self.current.outcome == "running" else "to_start"
+        if leg in ("to_a", "to_b"):
+            self.phase = leg              # the work left is judged from the leg
+            x_car = self.car_x_b_m(self.current.car, obs.p_b_m)
+            if not self._car_can_be_served(obs, x_car, include_travel=True):
+                task = "task" if leg == "to_a" else "Goal-B task"
+                self._finish(f"aborted: after a recovery, the car would leave the station "
+                             f"before the {task} ends", obs)
+                return
+        self._enter(leg, obs)

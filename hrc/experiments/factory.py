@@ -14,7 +14,11 @@ for each car. The simulator measures, against its ground truth:
 * the smallest gap between the footprint and the worker's disc;
 * station keeping: the distance between the robot and Goal-A *where the car really is* during
   every task at Goal-A (mean over the task time, then over the iterations);
-* the belt-line location updates in every static/dynamic transition (as in the sensing issue).
+* the belt-line location updates in every static/dynamic transition (as in the sensing issue);
+* liveness: the longest hold riding the belt, how far down the line the robot went and how
+  often its footprint passed the station's downstream limit (``left_station``, which must be
+  0), and every iteration's outcome - completed, ``skipped: <reason>`` or ``aborted:
+  <reason>``; one still under way when the horizon is reached is aborted with that reason.
 """
 
 from __future__ import annotations
@@ -163,7 +167,17 @@ def static_costmap(layout: Layout, config: FactoryConfig) -> Costmap:
         costmap.mark_polygons(np.array([[a - normal, b - normal, b + normal, a + normal]]))
     for box in layout.boxes:
         costmap.mark_polygons(box.corners_w[None])
+    if math.isfinite(layout.downstream_limit_x_b_m):
+        costmap.mark_polygons(_beyond_limit_w(layout, config.map_margin_m)[None])
     return costmap
+
+
+def _beyond_limit_w(layout: Layout, reach_m: float) -> np.ndarray:
+    """The next station, a keep-out zone for the planners: the floor past the downstream
+    limit (x_B >= limit), as a rectangle (4, 2) in W reaching well past the map."""
+    limit, far = layout.downstream_limit_x_b_m, 10.0 * (reach_m + layout.belt.width_m)
+    corners_b = np.array([[limit, -far], [limit + far, -far], [limit + far, far], [limit, far]])
+    return layout.belt.frame_w.transform(corners_b)
 
 
 # --------------------------------------------------------------------------- the run
@@ -182,10 +196,16 @@ class FactoryLog:
     measured_w: list[tuple[float, float]] = field(default_factory=list)
     goal_deviation_m: list[float] = field(default_factory=list)
     true_p_b_m: list[float] = field(default_factory=list)
+    hold_mode: list[int] = field(default_factory=list)      # HOLD_MODES index
+    on_belt: list[bool] = field(default_factory=list)        # the true footprint touches it
     check_t_s: list[float] = field(default_factory=list)
     person_gap_m: list[float] = field(default_factory=list)
     worker_xy_w: list[tuple[float, float]] = field(default_factory=list)
     contact: list[str] = field(default_factory=list)
+    front_x_w_m: list[float] = field(default_factory=list)  # the footprint's furthest x_W
+
+
+HOLD_MODES = (None, "ride", "stand")      # Executive.hold_mode, logged as its index
 
 
 class FactoryRun:
@@ -216,11 +236,13 @@ class FactoryRun:
                                    factory.navigator, self.layout.start_w.theta)
         self.executive = Executive(self.layout.cars, self.layout.start_w, self.layout.goal_a_i,
                                    self.layout.goal_b_i, self.navigator, factory.executive,
-                                   spec.goal_b_every)
+                                   spec.goal_b_every, self.layout.downstream_limit_x_b_m)
         self.log = FactoryLog()
         self._next_check_s = 0.0
         self._in_contact = False
         self.collisions = 0
+        self._past_limit = False
+        self.left_station = 0
         self._last_t_s = 0.0
 
     def _station_car_pose(self, p_b_m: float) -> Pose2D:
@@ -244,7 +266,7 @@ class FactoryRun:
             self._next_check_s += 1.0 / self.factory.check_rate_hz
             self._check_safety(t_s, pose, footprint, true_p_b)
         twist_r = self.executive.step(self._observation(t_s, estimate))
-        self._record(t_s, estimate, twist_r, true_p_b, pose)
+        self._record(t_s, estimate, twist_r, true_p_b, pose, footprint)
         return twist_r
 
     def _observation(self, t_s: float, estimate: Pose2D) -> Observation:
@@ -286,15 +308,20 @@ class FactoryRun:
         if hit and not self._in_contact:
             self.collisions += 1
         self._in_contact = bool(hit)
+        front_x_b = float(self.layout.belt.to_belt_frame(footprint_w)[:, 0].max())
+        past = front_x_b > self.layout.downstream_limit_x_b_m
+        self.left_station += past and not self._past_limit
+        self._past_limit = past
         log = self.log
+        log.front_x_w_m.append(max(x for x, _ in footprint_w))
         log.check_t_s.append(t_s)
         log.person_gap_m.append(gap)
         log.worker_xy_w.append(self.worker.xy_w if self.worker else (math.nan,) * 2)
         log.contact.append(hit)
 
     def _record(self, t_s: float, estimate: Pose2D, twist_r: Twist2D, true_p_b_m: float,
-                pose_w: Pose2D) -> None:
-        """Log the cycle; ``pose_w`` is the true pose."""
+                pose_w: Pose2D, footprint_w: list[tuple[float, float]]) -> None:
+        """Log the cycle; ``pose_w`` and ``footprint_w`` are the truth."""
         executive, log = self.executive, self.log
         log.t_s.append(t_s)
         log.wall_s.append(time.perf_counter())
@@ -311,6 +338,9 @@ class FactoryRun:
             deviation = norm_xy(goal.x - pose_w.x, goal.y - pose_w.y)
         log.goal_deviation_m.append(deviation)
         log.true_p_b_m.append(true_p_b_m)
+        log.hold_mode.append(HOLD_MODES.index(executive.hold_mode))
+        belt = self.layout.belt
+        log.on_belt.append(any(belt.contains_point(x, y) for x, y in footprint_w))
 
     # ------------------------------------------------------------------ driving it
 
@@ -333,6 +363,9 @@ class FactoryRun:
             return self._done()
 
         self.loop.run(self.horizon_s, self._commander, stop)
+        if not self._done():
+            self.executive.end_run(self.loop.world.t_s, f"the run's horizon of "
+                                   f"{self.horizon_s:.0f} s was reached")
 
     def arrays(self) -> dict[str, np.ndarray]:
         log = {name: np.asarray(values) for name, values in vars(self.log).items()}
@@ -340,6 +373,22 @@ class FactoryRun:
 
 
 # --------------------------------------------------------------------------- metrics
+
+
+def belt_hold_spells(log: FactoryLog) -> list[tuple[int, float]]:
+    """Each unbroken spell of control cycles in which the robot held riding the belt:
+    (iteration, duration s), the duration running to the first cycle after the spell."""
+    riding = (np.asarray(log.hold_mode) == HOLD_MODES.index("ride")) & \
+        np.asarray(log.on_belt, dtype=bool)
+    if not riding.any():
+        return []
+    t = np.asarray(log.t_s)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], riding.astype(np.int8), [0]])))
+    spells = []
+    for first, after in zip(edges[::2], edges[1::2], strict=True):
+        end_s = t[after] if after < len(t) else t[-1]
+        spells.append((int(log.iteration[first]), float(end_s - t[first])))
+    return spells
 
 
 def iteration_rows(run: FactoryRun) -> list[dict]:
@@ -352,6 +401,7 @@ def iteration_rows(run: FactoryRun) -> list[dict]:
     check_t = np.asarray(log.check_t_s)
     gaps = np.asarray(log.person_gap_m)
     schedule = run.layout.belt.speed
+    spells = belt_hold_spells(log)
     rows = []
     for it in run.executive.iterations:
         mine = number == it.number
@@ -372,7 +422,9 @@ def iteration_rows(run: FactoryRun) -> list[dict]:
             "min_separation_to_person_m":
                 _round(float(gaps[in_window].min()) if in_window.any() and
                        np.isfinite(gaps[in_window]).any() else None, 4),
-            "blocked": it.blocked, "safe_stops": it.safe_stops,
+            "blocked": it.blocked, "safe_stops": it.safe_stops, "recoveries": it.recoveries,
+            "max_belt_hold_s": round(max((d for n, d in spells if n == it.number),
+                                         default=0.0), 3),
             "belt_stops_during_approach": _stops_between(schedule, it.depart_s, approach_end),
             "belt_stops_during_task": _stops_between(schedule, approach_end,
                                                      it.task_ended_s or approach_end),
@@ -403,8 +455,13 @@ def factory_metrics(run: FactoryRun, arrays: dict, rows: list[dict], wall_s: flo
                   if r["station_keeping_mean_deviation_m"] is not None]
     gaps = np.asarray(run.log.person_gap_m)
     sim_s = float(arrays["t_s"][-1]) if len(arrays["t_s"]) else 0.0
+    asked = run.spec.iterations
     return {
+        "iterations_asked": asked,
         "iterations": len(rows),
+        "not_begun": asked - len(rows),
+        "not_begun_reason": None if len(rows) >= asked else
+        f"the run's horizon of {run.horizon_s:.0f} s was reached first",
         "completed": len(completed),
         "skipped_or_aborted": [r["outcome"] for r in rows if r["outcome"] != "completed"],
         "goal_b_iterations": sum(1 for r in completed if r["goal_b"]),
@@ -421,6 +478,11 @@ def factory_metrics(run: FactoryRun, arrays: dict, rows: list[dict], wall_s: flo
                                                default=None),
         "blocked_events": sum(r["blocked"] for r in rows),
         "safe_stops": sum(r["safe_stops"] for r in rows),
+        "recoveries": sum(r["recoveries"] for r in rows),
+        "max_belt_hold_s": max((r["max_belt_hold_s"] for r in rows), default=0.0),
+        "max_downstream_x_w_m": max(run.log.front_x_w_m, default=None),
+        "downstream_limit_x_b_m": _finite_or_none(run.layout.downstream_limit_x_b_m),
+        "left_station": run.left_station,
         "belt_stops_during_approach": sum(r["belt_stops_during_approach"] for r in rows),
         "belt_stops_during_task": sum(r["belt_stops_during_task"] for r in rows),
         **transition_metrics(arrays, run.loop.config.geometry.footprint_r, run.layout),
@@ -437,7 +499,8 @@ def factory_metrics(run: FactoryRun, arrays: dict, rows: list[dict], wall_s: flo
 CSV_COLUMNS = ("iteration", "car", "goal_b", "outcome", "depart_s", "task_time_s",
                "navigation_time_s", "station_keeping_mean_deviation_m",
                "station_keeping_max_deviation_m", "min_separation_to_person_m", "blocked",
-               "safe_stops", "belt_stops_during_approach", "belt_stops_during_task")
+               "safe_stops", "recoveries", "max_belt_hold_s", "belt_stops_during_approach",
+               "belt_stops_during_task")
 
 
 def rows_csv(rows: list[dict]) -> str:
@@ -499,8 +562,12 @@ def render_factory(metrics: dict) -> str:
         return "-" if d["mean"] is None else f"{d['mean']:.2f} s (sd {d['sd']:.2f})"
 
     rows = [
-        ("iterations completed", f"{metrics['completed']} of {metrics['iterations']}", "15 of 15"),
+        ("iterations completed", f"{metrics['completed']} of {metrics['iterations_asked']}"
+                                 f" asked ({metrics['iterations']} begun)", "15 of 15"),
         ("collisions", str(metrics["collisions"]), "0"),
+        ("left the station / recoveries",
+         f"{metrics['left_station']} / {metrics['recoveries']}", "0 / -"),
+        ("longest hold riding the belt", f"{metrics['max_belt_hold_s']:.2f} s", "-"),
         ("task time", mean_sd(metrics["task_time_s"]), "54.88 s (sd 3.34)"),
         ("navigation time", mean_sd(metrics["navigation_time_s"]), "19.83 s (sd 2.87)"),
         ("station keeping, mean deviation",
@@ -525,3 +592,7 @@ def render_factory(metrics: dict) -> str:
 
 def _fmt_m(value: float | None) -> str:
     return "-" if value is None else f"{value:.4f} m"
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if math.isfinite(value) else None

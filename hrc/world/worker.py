@@ -7,13 +7,19 @@ the frame I of the car at the station (round its ends and along its far side), s
 follows the line. The worker is a disc of ``radius_m`` to the laser scanners and to the
 collision check, walks relative to the floor under them (standing on the belt, they ride
 it), and does not take a step that would bring them nearer the robot's footprint than
-``yield_distance_m`` (people do not walk into a robot); after ``give_way_s`` of waiting they
-give up that waypoint and walk on to the next. The robot must still keep clear of a standing
-or approaching person.
+``yield_distance_m`` (people do not walk into a robot). The wait is bounded: after
+``give_way_s`` they walk on round the robot, sideways along its outline (the tangent of the
+gap that leads nearer their waypoint, with a slight outward lean, so the gap never shrinks),
+and only where even that would close in on the robot do they give up the waypoint for the
+next. So a
+person and a robot that wait for each other never wait for ever: she walks on, and the robot
+(:mod:`navstack.executive`) backs off the belt when it has been blocked too long. The robot
+must still keep clear of a standing or approaching person.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,8 +51,8 @@ class WorkerConfig(StrictConfig):
     dwell_max_s: float = param(8.0, ge=0.0, le=600.0, unit="s")
     yield_distance_m: float = param(0.6, ge=0.0, le=5.0, unit="m",
                                     doc="stop while the robot is this close ahead")
-    give_way_s: float = param(3.0, gt=0.0, le=600.0, unit="s",
-                              doc="after waiting this long for the robot, walk to the next point")
+    give_way_s: float = param(3.0, gt=0.0, le=60.0, unit="s",
+                              doc="after waiting this long for the robot, walk on round it")
     station_x_w_m: float = param(-1.0, unit="m",
                                  doc="the car whose centre is nearest this x_W is 'the car'")
 
@@ -64,6 +70,8 @@ class ScriptedWorker:
         self.xy_w = self._waypoint_w(0, 0.0)    # (x, y) m in W, plain floats
         self.dwell_left_s = self._dwell()
         self.waited_s = 0.0
+        self.walking_round = False
+        self._round_side = 1.0
 
     @property
     def position_w(self) -> FloatArray:
@@ -97,26 +105,68 @@ class ScriptedWorker:
             self.dwell_left_s = self._dwell()
             return
         step_m = min(distance, self.config.speed_m_s * dt_s)
-        moved = x + offset_x / distance * step_m, y + offset_y / distance * step_m
-        if self._closes_in_on_robot(moved, robot_footprint_w):
-            self.waited_s += dt_s
-            if self.waited_s >= self.config.give_way_s:
-                self.index, self.waited_s = (self.index + 1) % len(self.round), 0.0
+        heading = offset_x / distance, offset_y / distance
+        moved = x + heading[0] * step_m, y + heading[1] * step_m
+        # once walking round, she keeps on round until the way ahead no longer closes in
+        reach_m = (1.5 if self.walking_round else 1.0) * self.config.yield_distance_m
+        if not self._closes_in_on_robot(moved, robot_footprint_w, reach_m):
+            self.waited_s, self.walking_round = 0.0, False
+            self.xy_w = moved
             return
-        self.waited_s = 0.0
-        self.xy_w = moved
+        self.waited_s += dt_s
+        if self.waited_s < self.config.give_way_s:
+            return                              # she waits for the robot
+        around = self._step_round_robot(heading, step_m, robot_footprint_w)
+        self.walking_round = around is not None
+        if around is not None:
+            self.xy_w = around
+        else:
+            self.index, self.waited_s = (self.index + 1) % len(self.round), 0.0
+
+    def _step_round_robot(self, heading: tuple[float, float], step_m: float,
+                          footprint_w: ArrayLike) -> tuple[float, float] | None:
+        """A step of ``step_m`` sideways along the robot's outline, to the side ``heading``
+        leans to (head-on: round the nearer end); None if even that would close in."""
+        x, y = self.xy_w
+        h = 1e-3
+        out_x = self.gap_m(footprint_w, (x + h, y)) - self.gap_m(footprint_w, (x - h, y))
+        out_y = self.gap_m(footprint_w, (x, y + h)) - self.gap_m(footprint_w, (x, y - h))
+        norm = math.hypot(out_x, out_y)
+        if norm < 1e-12:
+            return None
+        out_x, out_y = out_x / norm, out_y / norm
+        if not self.walking_round:               # choose a side once, then keep to it
+            self._round_side = self._side_round(out_x, out_y, heading, footprint_w)
+        side_x, side_y = -out_y * self._round_side, out_x * self._round_side
+        lean = 0.1                               # outwards, so the gap does not shrink
+        dx, dy = side_x + lean * out_x, side_y + lean * out_y
+        scale = step_m / math.hypot(dx, dy)
+        moved = x + dx * scale, y + dy * scale
+        return None if self._closes_in_on_robot(moved, footprint_w) else moved
+
+    def _side_round(self, out_x: float, out_y: float, heading: tuple[float, float],
+                    footprint_w: ArrayLike) -> float:
+        """+1 to go round with the robot on her right (the outward normal turned by +90 deg),
+        -1 the other way: the side her heading leans to, head-on the nearer end."""
+        towards = -out_y * heading[0] + out_x * heading[1]
+        if abs(towards) < 0.05:
+            x, y = self.xy_w
+            centre_x, centre_y = np.mean(np.asarray(footprint_w, float).reshape(-1, 2), axis=0)
+            towards = -out_y * (x - centre_x) + out_x * (y - centre_y)
+        return 1.0 if towards >= 0.0 else -1.0
 
     def gap_m(self, footprint_w: ArrayLike, xy_w: tuple[float, float] | None = None) -> float:
         """Gap (m) between a footprint and the worker's disc (< 0: they overlap)."""
         centre = self.xy_w if xy_w is None else xy_w
         return point_polygon_distance_m(footprint_w, centre) - self.config.radius_m
 
-    def _closes_in_on_robot(self, moved_xy_w: tuple[float, float], footprint_w: ArrayLike
-                            ) -> bool:
-        """Whether this step would bring the worker nearer the robot, and within
-        ``yield_distance_m`` of it."""
+    def _closes_in_on_robot(self, moved_xy_w: tuple[float, float], footprint_w: ArrayLike,
+                            reach_m: float | None = None) -> bool:
+        """Whether this step would bring the worker nearer the robot, and within ``reach_m``
+        (default ``yield_distance_m``) of it."""
         after = self.gap_m(footprint_w, moved_xy_w)
-        return after <= self.config.yield_distance_m and after < self.gap_m(footprint_w)
+        reach_m = self.config.yield_distance_m if reach_m is None else reach_m
+        return after <= reach_m and after < self.gap_m(footprint_w)
 
     def circle_w(self) -> FloatArray:
         """[x, y, radius] (m, W) for the laser scanners."""

@@ -9,13 +9,18 @@ import numpy as np
 import pytest
 
 from hrc.cli import main
+from hrc.experiments.closed_loop import SimulationConfig
 from hrc.experiments.factory import (
     CSV_COLUMNS,
     FactoryConfig,
+    FactoryRun,
     FactorySpec,
+    factory_metrics,
     factory_schedule,
+    iteration_rows,
     run_factory,
 )
+from navstack.config import load_toml
 
 STOPS = ((3.0, 4.0), (20.0, 8.0))        # one during the approach, one during the task
 
@@ -85,3 +90,27 @@ def test_a_bad_factory_config_is_one_clear_error(tmp_path, capsys):
     code = main(["factory", "--factory-config", str(bad), "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "task_duration_s" in err
+
+
+def test_a_run_cut_by_its_horizon_aborts_its_unfinished_iteration_with_a_reason():
+    """Two iterations asked, a 30 s horizon: the first (it takes ~54 s) is aborted with the
+    horizon as its reason, never left 'running'; the second is reported as not begun."""
+    config = load_toml(SimulationConfig, "data/robots/rob_at_work_3_batch.toml")
+    run = FactoryRun(FactorySpec(iterations=2, goal_b_every=0, worker=False), config,
+                     FactoryConfig())
+    run.horizon_s = 30.0
+    run.run()
+    rows = iteration_rows(run)
+    assert [r["outcome"] for r in rows] == ["aborted: the run's horizon of 30 s was reached"]
+    metrics = factory_metrics(run, run.arrays(), rows, wall_s=1.0)
+    assert (metrics["iterations_asked"], metrics["iterations"], metrics["not_begun"]) == (2, 1, 1)
+    assert "horizon" in metrics["not_begun_reason"]
+    assert metrics["left_station"] == 0 and metrics["completed"] == 0
+
+
+def test_liveness_figures_of_the_goal_b_run(goal_b_run):
+    metrics = goal_b_run[2]["metrics"]
+    assert metrics["iterations_asked"] == metrics["iterations"] == 1
+    assert metrics["left_station"] == 0
+    assert metrics["max_downstream_x_w_m"] < metrics["downstream_limit_x_b_m"] == 7.5
+    assert 0.0 <= metrics["max_belt_hold_s"] <= FactoryConfig().executive.max_belt_hold_s

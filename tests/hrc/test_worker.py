@@ -35,18 +35,34 @@ def test_car_frame_waypoints_follow_the_car():
     assert worker.position_w == pytest.approx([1.0, 1.1], abs=1e-6)
 
 
-def test_stops_for_the_robot_ahead_then_gives_way():
+def test_waits_for_the_robot_ahead_then_walks_round_it():
+    """A robot stands across her path (a little to one side): she stops yield_distance_m
+    before it, waits give_way_s, then walks round it - never nearer than she stopped - and
+    reaches her waypoint (4, 0): a bounded wait, not a deadlock."""
     worker = _worker(speed_m_s=1.0, give_way_s=3.0)
-    robot = np.array([[2.6, 0.3], [2.0, 0.3], [2.0, -0.3], [2.6, -0.3]])   # in its path
-    for _ in range(300):
+    robot = np.array([[2.6, 0.4], [2.0, 0.4], [2.0, -0.2], [2.6, -0.2]])   # in its path
+    gaps, positions = [], []
+    for _ in range(1500):
         worker.step(0.01, 0.0, robot)
-    stopped_at = worker.position_w.copy()
-    assert worker.gap_m(robot) == pytest.approx(0.6, abs=0.02)
-    for _ in range(150):
+        gaps.append(worker.gap_m(robot))
+        positions.append(worker.position_w.copy())
+    first_stop = next(k for k in range(101, 1500) if np.allclose(positions[k], positions[k - 1]))
+    # 1 s dwell, then 1.15 m of walk to a gap of 0.6 m; she stands there for give_way_s
+    assert gaps[first_stop] == pytest.approx(0.6, abs=0.02)
+    assert np.allclose(positions[first_stop], positions[first_stop + 280])
+    assert min(gaps) >= 0.6 - 0.02
+    assert min(np.hypot(p[0] - 4.0, p[1]) for p in positions) < 1e-6, "she reached (4, 0)"
+    # round the nearer end: below the robot (its centre is above her path)
+    assert min(p[1] for p in positions) < -0.7
+
+
+def test_head_on_she_goes_round_the_nearer_end():
+    worker = _worker(speed_m_s=1.0, give_way_s=1.0)
+    robot = np.array([[2.6, 0.2], [2.0, 0.2], [2.0, -0.4], [2.6, -0.4]])   # centre below
+    positions = []
+    for _ in range(1500):
         worker.step(0.01, 0.0, robot)
-    assert worker.position_w == pytest.approx(stopped_at)     # still waiting
-    for _ in range(300):
-        worker.step(0.01, 0.0, robot)
-    # it gave up (4, 0) and walked on to the car's point instead, where it now dwells
-    assert worker.index == 2
-    assert worker.position_w == pytest.approx([0.0, 1.1], abs=1e-6)
+        positions.append(worker.position_w.copy())
+    reached = next(k for k, p in enumerate(positions) if np.hypot(p[0] - 4.0, p[1]) < 1e-6)
+    ys = [p[1] for p in positions[:reached]]
+    assert max(ys) > 0.7 and min(ys) >= -1e-9     # above it, the shorter way round
