@@ -14,12 +14,15 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from hrc.errors import USER_ERRORS, UserError
 from hrc.experiments.closed_loop import LOCALIZATIONS, SimulationConfig
 from hrc.experiments.floor_model import SENSING_MODES
 from navstack.config import load_toml, to_toml
+
+if TYPE_CHECKING:
+    from hrc.experiments.factory import FactoryConfig
 
 MAX_BELT_SPEED_M_S = 1.0
 
@@ -319,36 +322,74 @@ def _add_folder_output(p: argparse.ArgumentParser, default_out: str,
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
 
 
+FACTORY_DESCRIPTION = (
+    "Each car that comes to the workstation (every ~76 s; ~165 s at the station) gets one "
+    "iteration: Start -> Goal-A beside the moving car -> task (station keeping) -> [Goal-B on "
+    "the far side] -> Start, with the belt at ~78.9 mm/s (sd 1.7) and random stops, and a "
+    "worker walking round the car. The robot uses only its own sensing, EKF, A*/OMPL, Elastic "
+    "Band and executive.")
+
+
 def _add_factory(commands: Any) -> None:
     factory = commands.add_parser(
         "factory", help="the paper's factory evaluation: a task for every car (Figs. 8, 9)",
-        description="Each car that comes to the workstation (every ~76 s; ~165 s at the "
-                    "station) gets one iteration: Start -> Goal-A beside the moving car -> "
-                    "task (station keeping) -> [Goal-B on the far side] -> Start, with the "
-                    "belt at ~78.9 mm/s (sd 1.7) and random stops, and a worker walking round "
-                    "the car. The robot uses only its own sensing, EKF, A*/OMPL, Elastic Band "
-                    "and executive. Writes iterations.csv (one row per iteration, as each "
-                    "ends), factory.json, factory.npz and the figures fig8a_trajectory.png, "
-                    "fig8b_velocity.png and fig9_goal_b.png to --out; a finished run with the "
-                    "same settings and code is loaded, not recomputed.")
-    factory.add_argument("--iterations", type=_count("iterations", 1, 500), default=15,
-                         metavar="N", help="cars to serve (default 15)")
-    factory.add_argument("--goal-b-every", type=_count("goal-b-every", 0, 500), default=15,
-                         metavar="K", help="every K-th iteration also goes round the car to "
-                                           "Goal-B; 0 never (default 15)")
+        description=FACTORY_DESCRIPTION + " Writes iterations.csv (one row per iteration, as "
+                    "each ends), factory.json, factory.npz and the figures "
+                    "fig8a_trajectory.png, fig8b_velocity.png and fig9_goal_b.png to --out; a "
+                    "finished run with the same settings and code is loaded, not recomputed. "
+                    "`hrc factory sweep` runs it over many seeds.")
     factory.add_argument("--seed", type=_count("seed", 0, 2**31 - 1), default=0, metavar="S",
                          help="seed of the belt, the sensors and the worker (default 0)")
-    factory.add_argument("--global-planner", choices=("astar", "ompl"), default=None,
-                         help="global planner by name (default: the factory config's, astar)")
     factory.add_argument("--belt-stop", type=_stop, action="append", default=[],
                          metavar="AT_S:FOR_S", help="a scripted belt stop at AT_S s lasting "
                                                     "FOR_S s (repeatable), besides random ones")
-    factory.add_argument("--no-worker", action="store_true", help="no worker in the station")
-    factory.add_argument("--factory-config", type=Path, default=None, metavar="FILE.toml",
-                         help="navigation, executive, worker and belt settings (see "
-                              "hrc/experiments/factory.py, FactoryConfig)")
-    _add_folder_output(factory, "results/factory")
+    _add_factory_options(factory, iterations=15, goal_b_every=15, out="results/factory")
     factory.set_defaults(run=_run_factory, render=_render_factory)
+    subcommands = factory.add_subparsers(
+        dest="factory_command", required=False, parser_class=_Parser, title="subcommand",
+        metavar="[sweep]", description="optional; its options go after it, e.g. `hrc factory "
+                                       "sweep --seeds 0-29` (see `hrc factory sweep --help`)")
+    _add_factory_sweep(subcommands)
+
+
+def _add_factory_sweep(subcommands: Any) -> None:
+    workers = min(64, max(1, os.cpu_count() or 1))
+    sweep = subcommands.add_parser(
+        "sweep", help="the factory evaluation over many seeds: does the robot stay live?",
+        description=FACTORY_DESCRIPTION + " The sweep runs it once per seed, one process per "
+                    "worker, to check the robot's liveness across belt schedules and worker "
+                    "walks: iterations completed, skipped and aborted (by reason), collisions, "
+                    "leaving the station, the longest hold on a stopped belt. Writes "
+                    "runs/seed_<S>.json as each run ends, sweep.csv (one row per finished run, "
+                    "rewritten as each ends) and sweep.json (the totals) to --out. A rerun "
+                    "resumes: seeds already run with the same settings and code are loaded, "
+                    "not recomputed.")
+    sweep.add_argument("--seeds", default="0-9", metavar="SEEDS",
+                       help="seeds of the belt, the sensors and the worker, one run each: "
+                            f"like 0-29, 3 or 0-4,7,10-12, each 0..{2**31 - 1} (default 0-9)")
+    sweep.add_argument("--workers", type=_count("workers", 1, 64), default=workers,
+                       metavar="N", help="runs at the same time, one process each, 1..64; "
+                                         f"1 runs in this process (default {workers}: the "
+                                         "CPUs)")
+    _add_factory_options(sweep, iterations=6, goal_b_every=3, out="results/factory_sweep")
+    sweep.set_defaults(run=_run_factory_sweep, render=_render_factory_sweep)
+
+
+def _add_factory_options(p: argparse.ArgumentParser, *, iterations: int, goal_b_every: int,
+                         out: str) -> None:
+    """The options of a factory run shared by `hrc factory` and `hrc factory sweep`."""
+    p.add_argument("--iterations", type=_count("iterations", 1, 500), default=iterations,
+                   metavar="N", help=f"cars to serve in a run (default {iterations})")
+    p.add_argument("--goal-b-every", type=_count("goal-b-every", 0, 500), default=goal_b_every,
+                   metavar="K", help="every K-th iteration also goes round the car to Goal-B; "
+                                     f"0 never (default {goal_b_every})")
+    p.add_argument("--global-planner", choices=("astar", "ompl"), default=None,
+                   help="global planner by name (default: the factory config's, astar)")
+    p.add_argument("--no-worker", action="store_true", help="no worker in the station")
+    p.add_argument("--factory-config", type=Path, default=None, metavar="FILE.toml",
+                   help="navigation, executive, worker and belt settings (see "
+                        "hrc/experiments/factory.py, FactoryConfig)")
+    _add_folder_output(p, out)
 
 
 def _count(name: str, low: int, high: int) -> Callable[[str], int]:
@@ -370,25 +411,48 @@ def _stop(text: str) -> tuple[float, float]:
     return parse(at), parse(duration or "nan")
 
 
-def _run_factory(args: argparse.Namespace) -> dict[str, Any]:
-    from hrc.experiments.factory import (
-        FactoryConfig,
-        FactorySpec,
-        run_factory,
-        with_global_planner,
-    )
+def _factory_config(args: argparse.Namespace) -> FactoryConfig:
+    """The FactoryConfig of --factory-config and --global-planner."""
+    from hrc.experiments.factory import FactoryConfig, with_global_planner
 
-    spec = FactorySpec(iterations=args.iterations, goal_b_every=args.goal_b_every,
-                       seed=args.seed, worker=not args.no_worker,
-                       scripted_stops=tuple(args.belt_stop))
     factory = FactoryConfig() if args.factory_config is None else \
         load_toml(FactoryConfig, args.factory_config)
     if args.global_planner is not None:
         factory = with_global_planner(factory, args.global_planner)
-    result = run_factory(spec, _load_config(args.config), factory, args.out, sys.stderr)
+    return factory
+
+
+def _run_factory(args: argparse.Namespace) -> dict[str, Any]:
+    from hrc.experiments.factory import FactorySpec, run_factory
+
+    spec = FactorySpec(iterations=args.iterations, goal_b_every=args.goal_b_every,
+                       seed=args.seed, worker=not args.no_worker,
+                       scripted_stops=tuple(args.belt_stop))
+    result = run_factory(spec, _load_config(args.config), _factory_config(args), args.out,
+                         sys.stderr)
     if not result["stored"]:
         _plots().plot_factory(result, args.out)
     return result["metrics"]
+
+
+def _run_factory_sweep(args: argparse.Namespace) -> dict[str, Any]:
+    from hrc.experiments.factory import FactorySpec
+    from hrc.experiments.sweep import parse_seeds, run_sweep
+
+    seeds = parse_seeds(args.seeds)
+    spec = FactorySpec(iterations=args.iterations, goal_b_every=args.goal_b_every,
+                       worker=not args.no_worker)
+    settings = {"config": None if args.config is None else str(args.config),
+                "factory_config": None if args.factory_config is None else
+                str(args.factory_config)}
+    return run_sweep(seeds, spec, _load_config(args.config), _factory_config(args), args.out,
+                     args.workers, sys.stderr, settings=settings)
+
+
+def _render_factory_sweep(totals: dict[str, Any]) -> str:
+    from hrc.experiments.sweep import render_sweep
+
+    return render_sweep(totals)
 
 
 def _render_factory(metrics: dict[str, Any]) -> str:

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from hrc.errors import UserError
+
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write to a temporary file beside ``path`` and rename it into place."""
@@ -28,6 +30,22 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def ensure_output_dir(path: str | Path) -> Path:
+    """Create the output folder ``path`` (with its parents) and check that a file can be
+    written in it, before any work is done; a :class:`UserError` naming the path if not."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UserError(f"output folder {path}: expected a folder, found a file")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as err:
+        raise UserError(f"output folder {path}: cannot write there "
+                        f"({err.strerror or err})") from None
+    return path
 
 
 def atomic_write_json(path: str | Path, obj: Any) -> None:
