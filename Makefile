@@ -17,6 +17,8 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(BIN)/hrc experiment summary --out $(OUT)
 	$(BIN)/hrc factory --iterations 15 --goal-b-every 15 --out $(OUT)/factory
+	$(BIN)/hrc factory sweep --seeds 0-29 --iterations 6 --goal-b-every 3 \
+		--config data/robots/rob_at_work_3_batch.toml --out $(OUT)/factory_sweep
 	$(BIN)/hrc humans playback --out $(OUT)/playback
 	$(BIN)/hrc predict evaluate --out $(OUT)/predict
 

@@ -359,7 +359,7 @@ def _add_factory_sweep(subcommands: Any) -> None:
         description=FACTORY_DESCRIPTION + " The sweep runs it once per seed, one process per "
                     "worker, to check the robot's liveness across belt schedules and worker "
                     "walks: iterations completed, skipped and aborted (by reason), collisions, "
-                    "leaving the station, the longest hold on a stopped belt. Writes "
+                    "leaving the station, the longest hold riding the belt. Writes "
                     "runs/seed_<S>.json as each run ends, sweep.csv (one row per finished run, "
                     "rewritten as each ends) and sweep.json (the totals) to --out. A rerun "
                     "resumes: seeds already run with the same settings and code are loaded, "

@@ -225,8 +225,9 @@ class Executive:
         if self.phase == "wait":
             return self._wait(obs)
         if self._car_gone(obs):
-            self._finish(f"aborted: the car left the station before the "
-                         f"{'Goal-B ' if self._leg in ('to_b', 'task_b') else ''}task ended", obs)
+            task = "Goal-B task" if self._leg == "to_b" else "task"
+            self._finish(f"aborted: the car left the station before the {task} could start",
+                         obs)
         if self.phase != "recover" and self._near_downstream_limit(obs):
             self._recover("near the station's downstream limit", obs)
         if self._must_stop(obs):

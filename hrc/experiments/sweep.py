@@ -4,7 +4,7 @@ worker do?
 One factory run (:func:`hrc.experiments.factory.run_factory`) per seed, the seeds spread over
 worker processes. A single run shows that the task sequence works once; a sweep shows how
 often it completes, skips or aborts its iterations, and why, whether it ever collides or is
-carried out of the station, how long it waits on a stopped belt and how far downstream it
+carried out of the station, how long it holds riding the belt and how far downstream it
 gets - the liveness of the executive across belt schedules and worker walks.
 
 Written to the output folder, each file atomically:
@@ -341,7 +341,7 @@ def render_sweep(totals: dict) -> str:
         ("collisions", f"{totals['collisions']} (seeds "
                        f"{format_seeds(totals['seeds_with_collisions']) or '-'})"),
         ("carried out of the station", _shown(totals["left_station"])),
-        ("longest hold on a stopped belt", _unit(totals["max_belt_hold_s"], "s", 1)),
+        ("longest hold riding the belt", _unit(totals["max_belt_hold_s"], "s", 1)),
         ("furthest downstream, x_W", _unit(totals["max_downstream_x_w_m"], "m", 2)),
         ("closest to the worker", _unit(totals["min_separation_to_person_m"], "m", 3)),
         ("blocked events / recoveries",
