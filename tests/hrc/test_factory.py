@@ -114,3 +114,18 @@ def test_liveness_figures_of_the_goal_b_run(goal_b_run):
     assert metrics["left_station"] == 0
     assert metrics["max_downstream_x_w_m"] < metrics["downstream_limit_x_b_m"] == 7.5
     assert 0.0 <= metrics["max_belt_hold_s"] <= FactoryConfig().executive.max_belt_hold_s
+
+
+def test_the_seed_where_robot_and_worker_waited_for_each_other_on_the_belt_resolves():
+    """Seed 2, Goal-B every third iteration (batch profile): before the bounded holds the robot
+    waited behind the car for the worker, who waited for it, and both rode the belt 35 m
+    down the line, the iteration left 'running'. Now every iteration ends, the robot stays in
+    the station and no hold rides the belt longer than max_belt_hold_s."""
+    config = load_toml(SimulationConfig, "data/robots/rob_at_work_3_batch.toml")
+    metrics = run_factory(FactorySpec(iterations=6, goal_b_every=3, seed=2), config)["metrics"]
+    assert metrics["iterations"] == metrics["iterations_asked"] == 6
+    assert all(o.startswith(("skipped: ", "aborted: ")) for o in metrics["skipped_or_aborted"])
+    assert metrics["completed"] >= 5 and metrics["collisions"] == 0
+    assert metrics["left_station"] == 0 and metrics["max_downstream_x_w_m"] < 7.5
+    assert metrics["max_belt_hold_s"] <= FactoryConfig().executive.max_belt_hold_s + 1e-6
+    assert metrics["blocked_events"] >= 1          # she did stand in its way
