@@ -8,13 +8,12 @@ follows the line. The worker is a disc of ``radius_m`` to the laser scanners and
 collision check, walks relative to the floor under them (standing on the belt, they ride
 it), and does not take a step that would bring them nearer the robot's footprint than
 ``yield_distance_m`` (people do not walk into a robot). The wait is bounded: after
-``give_way_s`` they walk on round the robot, sideways along its outline (the tangent of the
-gap that leads nearer their waypoint, with a slight outward lean, so the gap never shrinks),
-and only where even that would close in on the robot do they give up the waypoint for the
-next. So a
-person and a robot that wait for each other never wait for ever: she walks on, and the robot
-(:mod:`navstack.executive`) backs off the belt when it has been blocked too long. The robot
-must still keep clear of a standing or approaching person.
+``give_way_s`` they walk on round the robot, sideways along its outline (to the side their
+heading leans to, head-on round the nearer end, with a slight outward lean so the gap never
+shrinks), and only where even that would close in on the robot do they give up the waypoint
+for the next. So a person and a robot that wait for each other never wait for ever: she
+walks on, and the robot (:mod:`navstack.executive`) backs off the belt when it has been
+blocked too long. The robot must still keep clear of a standing or approaching person.
 """
 
 from __future__ import annotations
