@@ -22,7 +22,7 @@ from hrc.experiments.floor_model import SENSING_MODES
 from navstack.config import load_toml, to_toml
 
 if TYPE_CHECKING:
-    from hrc.experiments.factory import FactoryConfig
+    from hrc.experiments.factory import FactoryConfig, FactorySpec
 
 MAX_BELT_SPEED_M_S = 1.0
 
@@ -422,12 +422,18 @@ def _factory_config(args: argparse.Namespace) -> FactoryConfig:
     return factory
 
 
-def _run_factory(args: argparse.Namespace) -> dict[str, Any]:
-    from hrc.experiments.factory import FactorySpec, run_factory
+def _factory_spec(args: argparse.Namespace, **fields: Any) -> FactorySpec:
+    """The FactorySpec of the options shared by `hrc factory` and `hrc factory sweep`."""
+    from hrc.experiments.factory import FactorySpec
 
-    spec = FactorySpec(iterations=args.iterations, goal_b_every=args.goal_b_every,
-                       seed=args.seed, worker=not args.no_worker,
-                       scripted_stops=tuple(args.belt_stop))
+    return FactorySpec(iterations=args.iterations, goal_b_every=args.goal_b_every,
+                       worker=not args.no_worker, **fields)
+
+
+def _run_factory(args: argparse.Namespace) -> dict[str, Any]:
+    from hrc.experiments.factory import run_factory
+
+    spec = _factory_spec(args, seed=args.seed, scripted_stops=tuple(args.belt_stop))
     result = run_factory(spec, _load_config(args.config), _factory_config(args), args.out,
                          sys.stderr)
     if not result["stored"]:
@@ -436,12 +442,10 @@ def _run_factory(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _run_factory_sweep(args: argparse.Namespace) -> dict[str, Any]:
-    from hrc.experiments.factory import FactorySpec
     from hrc.experiments.sweep import parse_seeds, run_sweep
 
     seeds = parse_seeds(args.seeds)
-    spec = FactorySpec(iterations=args.iterations, goal_b_every=args.goal_b_every,
-                       worker=not args.no_worker)
+    spec = _factory_spec(args)
     settings = {"config": None if args.config is None else str(args.config),
                 "factory_config": None if args.factory_config is None else
                 str(args.factory_config)}

@@ -316,7 +316,8 @@ class Executive:
                                     self.goal_velocity_w(obs), self._newest, obs.pose_w.theta)
             except PlanningError:
                 continue
-            self._retreat_w = goal if self.phase == "recover" else self._retreat_w
+            if self.phase == "recover":
+                self._retreat_w = goal
             self._travel_heading = obs.pose_w.theta
             self._next_local_s = -math.inf
             self._last_local_s = None
@@ -466,11 +467,8 @@ class Executive:
     def _near_downstream_limit(self, obs: Observation) -> bool:
         """Whether the robot is on the belt with its centre within ``limit_margin_m`` of the
         station's downstream limit."""
-        belt = self.cars.belt
-        dx, dy = belt.direction_w.tolist()
-        x_b = (obs.pose_w.x - belt.frame_w.x) * dx + (obs.pose_w.y - belt.frame_w.y) * dy
-        return obs.touches_belt and \
-            x_b >= self.downstream_limit_x_b_m - self.config.limit_margin_m
+        return obs.touches_belt and self.cars.belt.x_b_m(obs.pose_w.x, obs.pose_w.y) >= \
+            self.downstream_limit_x_b_m - self.config.limit_margin_m
 
     def _recover(self, why: str, obs: Observation) -> None:
         """Leave the belt for the static floor (phase ``recover``), to take the interrupted
@@ -489,9 +487,9 @@ class Executive:
         """Where a recovery may go, nearest first: beside the belt's near edge (at the
         robot's x_B, within ``retreat_span_m`` of Start's), then Start."""
         belt, c = self.cars.belt, self.config
-        (x_b, _), (start_x_b, _) = belt.to_belt_frame([obs.pose_w.position,
-                                                        self.start_w.position]).tolist()
-        x_b = min(max(x_b, start_x_b - c.retreat_span_m), start_x_b + c.retreat_span_m)
+        start_x_b = belt.x_b_m(self.start_w.x, self.start_w.y)
+        x_b = min(max(belt.x_b_m(obs.pose_w.x, obs.pose_w.y), start_x_b - c.retreat_span_m),
+                  start_x_b + c.retreat_span_m)
         beside = belt.frame_w.transform(np.array([[x_b, -c.retreat_offset_m]]))[0]
         return [Pose2D(float(beside[0]), float(beside[1]), self.start_w.theta), self.start_w]
 

@@ -204,6 +204,11 @@ class Belt:
         return _fraction_on_strip_py(self._strip_floats, center_w[0], center_w[1],
                                      direction_w[0], direction_w[1], length_m)
 
+    def x_b_m(self, x_w: float, y_w: float) -> float:
+        """How far along the belt (x_B, m) a point in W lies, in plain floats."""
+        cos, sin = self._cos_sin
+        return (x_w - self.frame_w.x) * cos + (y_w - self.frame_w.y) * sin
+
     def contains_point(self, x_w: float, y_w: float) -> bool:
         """:meth:`contains` of one point in plain floats (:func:`point_on_strip`)."""
         return _point_on_strip_py(self._strip_floats, x_w, y_w)

@@ -308,8 +308,8 @@ class FactoryRun:
         if hit and not self._in_contact:
             self.collisions += 1
         self._in_contact = bool(hit)
-        front_x_b = float(self.layout.belt.to_belt_frame(footprint_w)[:, 0].max())
-        past = front_x_b > self.layout.downstream_limit_x_b_m
+        belt = self.layout.belt
+        past = max(belt.x_b_m(x, y) for x, y in footprint_w) > self.layout.downstream_limit_x_b_m
         self.left_station += past and not self._past_limit
         self._past_limit = past
         log = self.log

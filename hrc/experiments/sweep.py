@@ -225,21 +225,13 @@ def _say(progress: TextIO | None, line: str) -> None:
 
 def _progress_line(record: dict) -> str:
     row = sweep_row(record)
-    hold = row["max_belt_hold_s"]
     return (f"seed {row['seed']}: {row['completed']}/{row['iterations_asked']} completed, "
-            f"{row['collisions']} collisions, {_shown(row['left_station'])} left station, "
-            f"longest hold {'-' if hold is None else f'{hold:.1f} s'}, "
+            f"{row['collisions']} collisions, {row['left_station']} left station, "
+            f"longest hold {row['max_belt_hold_s']:.1f} s, "
             f"wall {row['wall_s']:.0f} s")
 
 
 # --------------------------------------------------------------------------- tables
-
-
-def _iterations_asked(result: dict) -> int:
-    asked = result["metrics"].get("iterations_asked")
-    if asked is None:       # metrics of older code: the spec says what was asked
-        asked = result.get("spec", {}).get("iterations", result["metrics"]["iterations"])
-    return int(asked)
 
 
 def _outcome_kind(outcome: str) -> tuple[str, str]:
@@ -251,18 +243,18 @@ def _outcome_kind(outcome: str) -> tuple[str, str]:
 
 
 def sweep_row(result: dict) -> dict:
-    """One run's line of sweep.csv (``None``: not in the run's metrics)."""
+    """One run's line of sweep.csv."""
     metrics = result["metrics"]
     kinds = Counter(_outcome_kind(o)[0] for o in metrics["skipped_or_aborted"])
     return {
-        "seed": result["seed"], "iterations_asked": _iterations_asked(result),
+        "seed": result["seed"], "iterations_asked": metrics["iterations_asked"],
         "iterations": metrics["iterations"], "completed": metrics["completed"],
         "skipped": kinds["skipped"], "aborted": kinds["aborted"],
-        "collisions": metrics["collisions"], "left_station": metrics.get("left_station"),
-        "max_belt_hold_s": metrics.get("max_belt_hold_s"),
-        "max_downstream_x_w_m": metrics.get("max_downstream_x_w_m"),
+        "collisions": metrics["collisions"], "left_station": metrics["left_station"],
+        "max_belt_hold_s": metrics["max_belt_hold_s"],
+        "max_downstream_x_w_m": metrics["max_downstream_x_w_m"],
         "min_separation_to_person_m": metrics["min_separation_to_person_m"],
-        "blocked_events": metrics["blocked_events"], "recoveries": metrics.get("recoveries"),
+        "blocked_events": metrics["blocked_events"], "recoveries": metrics["recoveries"],
         "simulated_s": metrics["simulated_s"], "wall_s": metrics["wall_s"],
     }
 
@@ -340,21 +332,17 @@ def render_sweep(totals: dict) -> str:
         ("seeds not all completed", format_seeds(totals["seeds_not_all_completed"]) or "-"),
         ("collisions", f"{totals['collisions']} (seeds "
                        f"{format_seeds(totals['seeds_with_collisions']) or '-'})"),
-        ("carried out of the station", _shown(totals["left_station"])),
+        ("carried out of the station", str(totals["left_station"])),
         ("longest hold riding the belt", _unit(totals["max_belt_hold_s"], "s", 1)),
         ("furthest downstream, x_W", _unit(totals["max_downstream_x_w_m"], "m", 2)),
         ("closest to the worker", _unit(totals["min_separation_to_person_m"], "m", 3)),
         ("blocked events / recoveries",
-         f"{totals['blocked_events']} / {_shown(totals['recoveries'])}"),
+         f"{totals['blocked_events']} / {totals['recoveries']}"),
         ("simulated / wall", f"{totals['simulated_s']:.0f} s / {totals['wall_s']:.0f} s"),
     ]
     width = max(len(row[0]) for row in rows if isinstance(row, tuple))
     return "\n".join([head, "", *(row if isinstance(row, str) else
                                   f"{row[0]:<{width}}  {row[1]}" for row in rows)])
-
-
-def _shown(value: Any) -> str:
-    return "-" if value is None else str(value)
 
 
 def _unit(value: float | None, unit: str, digits: int) -> str:

@@ -133,18 +133,6 @@ def test_totals_count_outcomes_by_reason_and_show_unfinished_ones():
     assert "    1  running" in text and "7.5 s" in text
 
 
-def test_metrics_of_older_code_without_the_new_keys_still_total():
-    old = _result(0, ["completed", SKIP])
-    for key in ("iterations_asked", "left_station", "max_belt_hold_s", "max_downstream_x_w_m",
-                "recoveries"):
-        del old["metrics"][key]
-    old["spec"] = {"iterations": 3}
-    totals = sweep_totals([old])
-    assert totals["iterations_asked"] == 3 and totals["completed_fraction"] == pytest.approx(1 / 3)
-    assert totals["left_station"] is None and totals["max_belt_hold_s"] is None
-    assert "carried out of the station" in render_sweep(totals)
-
-
 # --------------------------------------------------------------------------- resuming
 
 

@@ -109,6 +109,8 @@ def test_belt_contains_in_rotated_frame():
     # shape (...) for input (..., 2)
     assert belt.contains(points_w.reshape(2, 7, 2)).shape == (2, 7)
     np.testing.assert_allclose(belt.to_belt_frame(points_w), points_b, atol=1e-12)
+    x_b = [belt.x_b_m(x, y) for x, y in points_w.tolist()]      # one point, plain floats
+    np.testing.assert_allclose(x_b, points_b[:, 0], atol=1e-12)
 
 
 def test_belt_contains_is_closed_at_edges():
