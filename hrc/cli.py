@@ -10,6 +10,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
@@ -17,17 +18,26 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from hrc.errors import USER_ERRORS, UserError
-from hrc.experiments.closed_loop import LOCALIZATIONS, SimulationConfig
+from hrc.experiments.closed_loop import LOCALIZATIONS, MAX_SEED, SimulationConfig
 from hrc.experiments.floor_model import SENSING_MODES
+from hrc.io import PLOT_FORMATS, ensure_output_dir, ensure_output_file
 from navstack.config import load_toml, to_toml
+from navstack.surface import STOP_RAMP_S
 
 if TYPE_CHECKING:
     from hrc.experiments.factory import FactoryConfig, FactorySpec
 
 MAX_BELT_SPEED_M_S = 1.0
+MIN_CROSSING_SPEED_M_S = 0.01
+MAX_STOP_S = 3600.0
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse reads "-1e-3" and "-.5e2" as options; these are values (argparse-internal)
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message}\n")
 
@@ -50,6 +60,11 @@ def _number(name: str, unit: str, *, low: float | None = None, high: float | Non
         return value
     parse.__name__ = name
     return parse
+
+
+def _add_seed(p: argparse.ArgumentParser, of_what: str) -> None:
+    p.add_argument("--seed", type=_count("seed", 0, MAX_SEED), default=0, metavar="N",
+                   help=f"seed of {of_what}, 0..2^63-1 (default 0)")
 
 
 def _add_belt_speed(p: argparse.ArgumentParser, default_m_s: float) -> None:
@@ -78,13 +93,13 @@ def _add_sensing(p: argparse.ArgumentParser) -> None:
                         "(default 0)")
     p.add_argument("--outage-s", type=_number("outage", "s", low=0, high=600), default=0.0,
                    metavar="S", help="a link outage of this many s (default 0: none)")
-    p.add_argument("--outage-at", type=_number("outage start", "s", low=0), default=10.0,
+    p.add_argument("--outage-at", type=_number("outage start", "s", low=0, high=3600),
+                   default=10.0,
                    metavar="S", help="when the link outage starts, in s (default 10)")
     p.add_argument("--map-error-m", type=_number("map error", "m", low=-0.5, high=0.5),
                    default=0.0, metavar="M", help="error of the belt's location in the robot's "
                    "static map, across the belt, in m (default 0)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed of every noise source: encoders, link, cameras (default 0)")
+    _add_seed(p, "every noise source: encoders, link, cameras")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -109,7 +124,16 @@ def _add_output(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
                    help=CONFIG_HELP)
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
-    p.add_argument("--plot", type=Path, default=None, metavar="FILE.png", help="save a figure")
+    p.add_argument("--plot", type=_output_file, default=None, metavar="FILE.png",
+                   help="save a figure; its format is the extension: "
+                        + ", ".join(f".{f}" for f in PLOT_FORMATS))
+
+
+def _output_file(text: str) -> Path:
+    """An argparse type: a file name to write (checked on disk before the run starts)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"expected a file name like fig.png, got {text!r}")
+    return Path(text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -127,18 +151,24 @@ def build_parser() -> argparse.ArgumentParser:
     _add_belt_speed(crossing, 0.1)
     crossing.add_argument("--reverse-belt", action="store_true",
                           help="run the belt the other way (towards -x)")
-    crossing.add_argument("--speed", type=_number("speed", "m/s", low=0, high=1.2, low_open=True),
-                          default=0.3, metavar="M_S", help="robot speed along the path in m/s "
-                          "(default 0.3, at most 1.2)")
+    crossing.add_argument("--speed", type=_number("speed", "m/s", low=MIN_CROSSING_SPEED_M_S,
+                                                  high=1.2),
+                          default=0.3, metavar="M_S", help="robot speed along the path in m/s, "
+                          f"{MIN_CROSSING_SPEED_M_S:g}-1.2 (default 0.3; slower than "
+                          f"{MIN_CROSSING_SPEED_M_S:g} m/s a crossing would take over 7 min of "
+                          "simulated time)")
     _add_heading(crossing, "its path")
     crossing.add_argument("--approach-deg", type=_number("approach", "deg", low=10, high=170),
                           default=90.0, metavar="DEG", help="angle between the path and the "
                           "belt's direction of travel in deg, 10-170 (default 90: straight across)")
-    crossing.add_argument("--belt-stop-at", type=_number("stop time", "s", low=0), default=None,
-                          metavar="S", help="the belt stops at this time in s (unscheduled stop)")
-    crossing.add_argument("--belt-restart-at", type=_number("restart time", "s", low=0),
+    crossing.add_argument("--belt-stop-at", type=_number("stop time", "s", low=0, high=3600),
+                          default=None, metavar="S", help="the belt stops at this time in s "
+                          f"(unscheduled stop, {STOP_RAMP_S:g} s to rest)")
+    crossing.add_argument("--belt-restart-at", type=_number("restart time", "s", low=0,
+                                                            high=3600),
                           default=None, metavar="S",
-                          help="the belt restarts at this time in s, with the off-to-on ramp")
+                          help="the belt restarts at this time in s, with the off-to-on ramp; "
+                               f"at least {STOP_RAMP_S:g} s after --belt-stop-at")
     _add_start_ramp(crossing, "duration of the off-to-on ramp after a restart")
     _add_common(crossing)
     crossing.set_defaults(run=_run_crossing)
@@ -152,9 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
                       default=0.5, metavar="FRACTION",
                       help="fraction of the footprint's area on the belt, 0-1 (default 0.5)")
     _add_heading(hold, "the belt's direction of travel")
-    hold.add_argument("--duration", type=_number("duration", "s", low=0, high=3600,
-                                                 low_open=True),
-                      default=60.0, metavar="S", help="how long to hold in s (default 60)")
+    hold.add_argument("--duration", type=_number("duration", "s", low=1, high=3600),
+                      default=60.0, metavar="S", help="how long to hold in s, 1-3600 (default "
+                      "60; the deviation is averaged over the hold)")
     _add_start_ramp(hold, "the belt ramps from rest to speed over this time from t = 0; "
                           "0 = already running")
     _add_common(hold)
@@ -193,7 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "write per-run JSON, figures and summary.md to --out. A rerun resumes: "
                     "runs already written with the same settings are not recomputed.")
     _add_folder_output(summary, "results")
-    summary.set_defaults(run=_run_summary, render=_render_summary)
+    summary.set_defaults(run=_run_summary, render=_render_summary, outputs=(
+        "summary.md", "summary.json", "crossing.png", "hold.png", "sensing.png",
+        "localization.png", "crossing_matrix.png"))
 
     _add_factory(commands)
 
@@ -222,6 +254,10 @@ def _horizons(text: str) -> tuple[float, ...]:
     values = tuple(parse(part) for part in text.split(",") if part.strip())
     if not values:
         raise argparse.ArgumentTypeError(f"expected horizons in s like 1,2,3,5, got {text!r}")
+    repeated = sorted({v for v in values if values.count(v) > 1})
+    if repeated:
+        raise argparse.ArgumentTypeError(f"expected distinct horizons in s like 1,2,3,5, got "
+                                         f"{repeated[0]:g} more than once in {text!r}")
     return values
 
 
@@ -233,8 +269,7 @@ def _add_human_data(p: argparse.ArgumentParser) -> None:
     p.add_argument("--layout", type=Path, default=None, metavar="FILE.toml",
                    help="workstation layout whose [[human_goals]] the walks are retargeted "
                         "onto (default data/layouts/workstation.toml)")
-    p.add_argument("--seed", type=_count("seed", 0, 2**31 - 1), default=0, metavar="N",
-                   help="seed of the split, the task sequences and the dwells (default 0)")
+    _add_seed(p, "the split, the task sequences and the dwells")
 
 
 def _add_predict(commands: Any) -> None:
@@ -257,7 +292,8 @@ def _add_predict(commands: Any) -> None:
                                                   "(default 1,2,3,5)")
     _add_human_data(evaluate)
     _add_folder_output(evaluate, "results/predict", robot_config=False)
-    evaluate.set_defaults(run=_run_predict_evaluate, render=_render_predict)
+    evaluate.set_defaults(run=_run_predict_evaluate, render=_render_predict,
+                          outputs=("predict.json", "fig_prediction.png"))
 
 
 def _add_humans(commands: Any) -> None:
@@ -274,7 +310,8 @@ def _add_humans(commands: Any) -> None:
                           metavar="N", help="task sequences to play (default 20)")
     _add_human_data(playback)
     _add_folder_output(playback, "results/playback", robot_config=False)
-    playback.set_defaults(run=_run_playback, render=_render_playback)
+    playback.set_defaults(run=_run_playback, render=_render_playback,
+                          outputs=("playback.json", "fig_playback.png"))
 
 
 def _run_predict_evaluate(args: argparse.Namespace) -> dict[str, Any]:
@@ -338,13 +375,15 @@ def _add_factory(commands: Any) -> None:
                     "fig8a_trajectory.png, fig8b_velocity.png and fig9_goal_b.png to --out; a "
                     "finished run with the same settings and code is loaded, not recomputed. "
                     "`hrc factory sweep` runs it over many seeds.")
-    factory.add_argument("--seed", type=_count("seed", 0, 2**31 - 1), default=0, metavar="S",
-                         help="seed of the belt, the sensors and the worker (default 0)")
+    _add_seed(factory, "the belt, the sensors and the worker")
     factory.add_argument("--belt-stop", type=_stop, action="append", default=[],
                          metavar="AT_S:FOR_S", help="a scripted belt stop at AT_S s lasting "
-                                                    "FOR_S s (repeatable), besides random ones")
+                                                    "FOR_S s, both 0-3600 and FOR_S > 0 "
+                                                    "(repeatable), besides random ones")
     _add_factory_options(factory, iterations=15, goal_b_every=15, out="results/factory")
-    factory.set_defaults(run=_run_factory, render=_render_factory)
+    factory.set_defaults(run=_run_factory, render=_render_factory, outputs=(
+        "iterations.csv", "factory.json", "factory.npz", "fig8a_trajectory.png",
+        "fig8b_velocity.png", "fig9_goal_b.png"))
     subcommands = factory.add_subparsers(
         dest="factory_command", required=False, parser_class=_Parser, title="subcommand",
         metavar="[sweep]", description="optional; its options go after it, e.g. `hrc factory "
@@ -366,13 +405,14 @@ def _add_factory_sweep(subcommands: Any) -> None:
                     "not recomputed.")
     sweep.add_argument("--seeds", default="0-9", metavar="SEEDS",
                        help="seeds of the belt, the sensors and the worker, one run each: "
-                            f"like 0-29, 3 or 0-4,7,10-12, each 0..{2**31 - 1} (default 0-9)")
+                            f"like 0-29, 3 or 0-4,7,10-12, each 0..{MAX_SEED} (default 0-9)")
     sweep.add_argument("--workers", type=_count("workers", 1, 64), default=workers,
                        metavar="N", help="runs at the same time, one process each, 1..64; "
                                          f"1 runs in this process (default {workers}: the "
                                          "CPUs)")
     _add_factory_options(sweep, iterations=6, goal_b_every=3, out="results/factory_sweep")
-    sweep.set_defaults(run=_run_factory_sweep, render=_render_factory_sweep)
+    sweep.set_defaults(run=_run_factory_sweep, render=_render_factory_sweep,
+                       outputs=("sweep.csv", "sweep.json"))
 
 
 def _add_factory_options(p: argparse.ArgumentParser, *, iterations: int, goal_b_every: int,
@@ -406,9 +446,20 @@ def _count(name: str, low: int, high: int) -> Callable[[str], int]:
 
 
 def _stop(text: str) -> tuple[float, float]:
-    at, _, duration = text.partition(":")
-    parse = _number("time", "s", low=0)
-    return parse(at), parse(duration or "nan")
+    at, colon, duration = text.partition(":")
+    if not colon or not at.strip() or not duration.strip():
+        raise argparse.ArgumentTypeError(f"expected AT_S:FOR_S like 30:10 (a stop at 30 s "
+                                         f"lasting 10 s), got {text!r}")
+    parts = ((at, "time", _number("stop time", "s", low=0, high=MAX_STOP_S)),
+             (duration, "duration", _number("stop duration", "s", low=0, high=MAX_STOP_S,
+                                            low_open=True)))
+    values = []
+    for value, what, parse in parts:
+        try:
+            values.append(parse(value))
+        except argparse.ArgumentTypeError as err:
+            raise argparse.ArgumentTypeError(f"{text!r}: the stop's {what}: {err}") from None
+    return values[0], values[1]
 
 
 def _factory_config(args: argparse.Namespace) -> FactoryConfig:
@@ -518,8 +569,11 @@ def _run_crossing(args: argparse.Namespace) -> dict[str, Any]:
 
     if args.belt_restart_at is not None and args.belt_stop_at is None:
         raise UserError("--belt-restart-at: expected --belt-stop-at as well")
-    if (args.belt_restart_at is not None and args.belt_restart_at <= args.belt_stop_at):
-        raise UserError("--belt-restart-at: expected a time after --belt-stop-at")
+    if args.belt_restart_at is not None and \
+            args.belt_restart_at < args.belt_stop_at + STOP_RAMP_S:
+        raise UserError(f"--belt-restart-at: expected a time >= {args.belt_stop_at + STOP_RAMP_S:g}"
+                        f" s, {STOP_RAMP_S:g} s after --belt-stop-at {args.belt_stop_at:g} (the "
+                        f"belt's ramp to rest), got {args.belt_restart_at:g}")
     spec = CrossingSpec(belt_speed_m_s=args.belt_speed, speed_m_s=args.speed,
                         heading_deg=args.heading_deg, approach_deg=args.approach_deg,
                         reverse_belt=args.reverse_belt,
@@ -569,10 +623,26 @@ def _render_metrics(metrics: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def prepare_outputs(args: argparse.Namespace) -> None:
+    """Create or check every output location of the command before any work is done: the
+    --out folder with the files the command writes there, and the --plot file."""
+    try:
+        if getattr(args, "out", None) is not None:
+            ensure_output_dir(args.out, getattr(args, "outputs", ()))
+    except UserError as err:
+        raise UserError(f"--out: {err}") from None
+    try:
+        if getattr(args, "plot", None) is not None:
+            ensure_output_file(args.plot, PLOT_FORMATS)
+    except UserError as err:
+        raise UserError(f"--plot: {err}") from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        prepare_outputs(args)
         metrics = args.run(args)
     except USER_ERRORS as err:
         print(f"hrc: error: {err}", file=sys.stderr)
@@ -580,6 +650,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hrc: interrupted; results written so far are kept", file=sys.stderr)
         return 130
+    return _print_result(args, metrics)
+
+
+def _print_result(args: argparse.Namespace, metrics: Any) -> int:
+    """Print the result on stdout; a reader that left is fine, a full disk is an error."""
     try:
         if getattr(args, "json", False):
             print(json.dumps(metrics, default=_json_default))
@@ -587,8 +662,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(getattr(args, "render", _render_metrics)(metrics))
         sys.stdout.flush()
     except BrokenPipeError:     # e.g. `hrc ... | head`: the reader left, which is fine
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        _detach_stdout()
+    except OSError as err:
+        _detach_stdout()
+        print(f"hrc: error: standard output: cannot write the result "
+              f"({err.strerror or err})", file=sys.stderr)
+        return 2
     return 0
+
+
+def _detach_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's flush at exit cannot fail."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 def _json_default(obj: Any) -> Any:

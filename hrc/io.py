@@ -1,4 +1,6 @@
-"""Atomic file output: a result is either fully written or not there at all."""
+"""File output: every output location is checked before any work, and a result is either
+fully written or not there at all (written beside its place, then renamed into it), with the
+permissions the user's umask gives a new file."""
 
 from __future__ import annotations
 
@@ -6,6 +8,7 @@ import hashlib
 import json
 import os
 import tempfile
+from collections.abc import Iterable
 from dataclasses import asdict
 from functools import cache
 from pathlib import Path
@@ -22,6 +25,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())    # mkstemp makes the file 0600
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()
@@ -32,9 +36,20 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         raise
 
 
-def ensure_output_dir(path: str | Path) -> Path:
-    """Create the output folder ``path`` (with its parents) and check that a file can be
-    written in it, before any work is done; a :class:`UserError` naming the path if not."""
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+PLOT_FORMATS = ("png", "pdf", "svg")
+"""The figure formats a ``--plot`` file may have (matplotlib writes each without extras)."""
+
+
+def ensure_output_dir(path: str | Path, files: Iterable[str] = ()) -> Path:
+    """Create the output folder ``path`` (with its parents) and check, before any work is
+    done, that files can be written in it and that none of the ``files`` the command will
+    write there is a folder; a :class:`UserError` naming the path if not."""
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise UserError(f"output folder {path}: expected a folder, found a file")
@@ -45,6 +60,27 @@ def ensure_output_dir(path: str | Path) -> Path:
     except OSError as err:
         raise UserError(f"output folder {path}: cannot write there "
                         f"({err.strerror or err})") from None
+    for name in files:
+        if (path / name).is_dir():
+            raise UserError(f"output file {path / name}: expected a file, found a folder")
+    return path
+
+
+def ensure_output_file(path: str | Path, formats: Iterable[str] = PLOT_FORMATS) -> Path:
+    """Check, before any work is done, that the file ``path`` can be written, with one of the
+    extensions ``formats`` (the format is the extension); create its folder."""
+    path = Path(path)
+    allowed = tuple(formats)
+    if path.name in ("", ".", ".."):
+        raise UserError(f"output file {str(path)!r}: expected a file name like fig.{allowed[0]}")
+    if path.is_dir():
+        raise UserError(f"output file {path}: expected a file, found a folder")
+    suffix = path.suffix.lower().lstrip(".")
+    if suffix not in allowed:
+        raise UserError(f"output file {path}: expected a name ending in "
+                        + ", ".join(f".{f}" for f in allowed)
+                        + f", got {('.' + suffix) if suffix else 'no extension'}")
+    ensure_output_dir(path.parent)
     return path
 
 

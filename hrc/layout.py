@@ -39,6 +39,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike
 
+from humans.library import MIN_CHORD_M
 from navstack.config import StrictConfig, from_table, param, read_toml
 from navstack.errors import ConfigError
 from navstack.geometry import FloatArray, Pose2D, wrap_angle, wrap_scalar
@@ -659,6 +660,12 @@ def _check_placement(layout: Layout, source: str, walls_cfg: list[tuple[str, _Wa
         p = np.array([h.x_m, h.y_m])
         if h.name in names[:n]:
             raise ConfigError(f"{source}: {key}.name: expected a unique name, '{h.name}' repeats")
+        same = next((other for _, other in humans[:n]
+                     if math.dist((h.x_m, h.y_m), (other.x_m, other.y_m)) < MIN_CHORD_M), None)
+        if same is not None:
+            raise ConfigError(f"{source}: {key}: human goal '{h.name}' at ({h.x_m:g}, {h.y_m:g})"
+                              f" m coincides with '{same.name}' (less than "
+                              f"{MIN_CHORD_M * 100:g} cm apart); expected distinct locations")
         hit = next((f"{b.kind} '{b.name}'" for b in layout.boxes
                     if _inside_convex(p, b.corners_w)), None)
         if hit is None and any(_point_segment_distance(p, w.points[0], w.points[1]) < half

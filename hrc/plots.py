@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import matplotlib
@@ -12,6 +13,7 @@ import numpy as np
 
 from hrc.experiments.closed_loop import points_in_world
 from hrc.experiments.crossing import path_deviation_m
+from hrc.io import atomic_write_bytes
 from navstack.robot import WHEEL_NAMES
 
 DEVIATION_FLOOR_MM = 1e-3
@@ -88,11 +90,13 @@ def plot_hold(runs: list[dict], path: str | Path) -> None:
 
 
 def _save(fig: plt.Figure, path: str | Path) -> None:
+    """Write the figure atomically, in the format its extension names."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(buffer, dpi=120, format=path.suffix.lstrip(".").lower() or "png")
     plt.close(fig)
+    atomic_write_bytes(path, buffer.getvalue())
 
 
 def plot_crossing_matrix(metrics: dict[str, dict], headings_deg: tuple[float, ...],

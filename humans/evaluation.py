@@ -91,10 +91,14 @@ PARTS = ("train", "validation", "test")
 
 def split_walks(walks: Sequence[Trajectory], config: EvaluationConfig,
                 rng: np.random.Generator) -> dict[str, tuple[Trajectory, ...]]:
-    """A seeded shuffle of the recorded walks cut into train / validation / test."""
+    """A seeded shuffle of the recorded walks cut into train / validation / test; each part
+    gets at least one walk, so at least three are needed (a DataError otherwise)."""
+    if len(walks) < len(PARTS):
+        raise DataError(f"expected at least {len(PARTS)} recorded walks to split by trajectory "
+                        f"into {', '.join(PARTS)}, got {len(walks)}")
     order = rng.permutation(len(walks))
-    n_train = round(config.train_fraction * len(walks))
-    n_val = round(config.validation_fraction * len(walks))
+    n_val = max(1, round(config.validation_fraction * len(walks)))
+    n_train = min(max(1, round(config.train_fraction * len(walks))), len(walks) - n_val - 1)
     cuts = {"train": order[:n_train], "validation": order[n_train:n_train + n_val],
             "test": order[n_train + n_val:]}
     return {part: tuple(walks[i] for i in sorted(index)) for part, index in cuts.items()}

@@ -225,6 +225,8 @@ class MotionLibrary:
         self.goals = as_goals(goals)
         _check_goals(self.goals)
         self.config = config
+        if not walks:
+            raise DataError("motion library: expected at least one recorded walk, got none")
         self.kept, self.verdicts = _select(walks, config)
         if not self.kept:
             raise DataError(f"motion library: none of the {len(walks)} walks is usable: "

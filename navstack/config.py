@@ -163,10 +163,11 @@ def from_table(cls: type[T], table: Mapping[str, Any], source: str = "<config>",
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """The tables of a TOML file; any reason it cannot be read is a ConfigError naming it."""
+    """The tables of a TOML file; any reason it cannot be read is a ConfigError naming it.
+    A UTF-8 byte-order mark (as some Windows editors write) is skipped."""
     path = Path(path)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except FileNotFoundError:
         raise ConfigError(f"{path}: file not found") from None
     except IsADirectoryError:

@@ -36,6 +36,8 @@ from numpy.typing import ArrayLike
 from navstack.errors import ConfigError
 from navstack.geometry import FloatArray, Pose2D
 
+STOP_RAMP_S = 0.5     # s, an unscheduled stop: the belt's ramp from speed to rest
+
 
 @dataclass(frozen=True)
 class SpeedChange:
@@ -78,13 +80,15 @@ class SpeedSchedule:
         return cls(0.0, (SpeedChange(at_s, speed_m_s, ramp_s),))
 
     @classmethod
-    def stop(cls, speed_m_s: float, stop_at_s: float, stop_ramp_s: float = 0.5) -> SpeedSchedule:
+    def stop(cls, speed_m_s: float, stop_at_s: float,
+             stop_ramp_s: float = STOP_RAMP_S) -> SpeedSchedule:
         """Running, then an unscheduled stop at ``stop_at_s`` that lasts."""
         return cls(speed_m_s, (SpeedChange(stop_at_s, 0.0, stop_ramp_s),))
 
     @classmethod
     def stop_and_restart(cls, speed_m_s: float, stop_at_s: float, restart_at_s: float,
-                         stop_ramp_s: float = 0.5, start_ramp_s: float = 3.0) -> SpeedSchedule:
+                         stop_ramp_s: float = STOP_RAMP_S,
+                         start_ramp_s: float = 3.0) -> SpeedSchedule:
         """Running, an unscheduled stop at ``stop_at_s``, the off-to-on ramp at ``restart_at_s``."""
         return cls(speed_m_s, (SpeedChange(stop_at_s, 0.0, stop_ramp_s),
                                SpeedChange(restart_at_s, speed_m_s, start_ramp_s)))

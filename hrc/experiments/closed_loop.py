@@ -33,6 +33,7 @@ from hrc.world.physics import MovingFloorWorld, WorldConfig
 from hrc.world.sensors import SensorsConfig
 from navstack.config import StrictConfig, param
 from navstack.controller import ControllerConfig, SwerveController
+from navstack.errors import ConfigError
 from navstack.features import FeatureConfig
 from navstack.geometry import FloatArray, Pose2D, Twist2D
 from navstack.localization import EkfConfig
@@ -57,6 +58,9 @@ class SimulationConfig(StrictConfig):
     features: FeatureConfig = FeatureConfig()
     ekf: EkfConfig = EkfConfig()
     tracker: TrackerConfig = TrackerConfig()
+
+
+MAX_SEED = 2**63 - 1   # a seed stays a signed 64-bit integer in every CSV and JSON reader
 
 
 @dataclass(frozen=True)
@@ -219,7 +223,12 @@ def simulate(reference: Reference, surface: Surface, initial_pose_w: Pose2D,
              duration_s: float, config: SimulationConfig, spec: RunSpec,
              initial_steer_rad: FloatArray | None = None,
              environment: Environment | None = None) -> dict[str, np.ndarray]:
-    """Follow ``reference`` for ``duration_s`` and return the log as arrays."""
+    """Follow ``reference`` for ``duration_s`` (at least one world step) and return the log
+    as arrays."""
+    dt_s = config.world.dt_s
+    if not duration_s >= dt_s:
+        raise ConfigError(f"duration_s: expected at least one world step of {dt_s:g} s, got "
+                          f"{duration_s:g}")
     loop = ClosedLoop(surface, initial_pose_w, config, spec, initial_steer_rad, environment)
     loop.run(duration_s, PoseTracker(reference, config.tracker).twist_command)
     return loop.arrays()

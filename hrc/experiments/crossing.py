@@ -19,11 +19,13 @@ from hrc.experiments.closed_loop import (
     SimulationConfig,
     simulate,
 )
+from navstack.errors import ConfigError
 from navstack.geometry import Pose2D
 from navstack.surface import Belt, SpeedSchedule, Surface
 from navstack.tracking import StraightLine
 
 TRANSITION_WINDOW_S = 0.5
+MAX_SIMULATED_S = 3600.0    # s, a crossing's bound: 23 m (10 deg approach) at 1 cm/s fits
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,11 @@ def run_crossing(spec: CrossingSpec, config: SimulationConfig | None = None) -> 
     config = config or SimulationConfig()
     surface = Surface((Belt(Pose2D(0.0, 0.0, 0.0), spec.belt_width_m, belt_schedule(spec)),))
     path = crossing_path(spec)
+    if path.duration_s + spec.settle_s > MAX_SIMULATED_S:
+        raise ConfigError(f"speed_m_s: the crossing of {path.length_m:.3g} m at "
+                          f"{spec.speed_m_s:g} m/s would take {path.duration_s:.3g} s of "
+                          f"simulated time; expected at most {MAX_SIMULATED_S:g} s (a higher "
+                          f"speed or an approach nearer 90 deg)")
     wheels_along_path = np.full(4, math.radians(-spec.heading_deg))
     log = simulate(path, surface, path.start_w, path.duration_s + spec.settle_s, config, spec,
                    initial_steer_rad=wheels_along_path)

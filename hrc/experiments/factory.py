@@ -97,10 +97,15 @@ def factory_schedule(config: FactoryConfig, spec: FactorySpec, horizon_s: float,
                      rng: np.random.Generator) -> SpeedSchedule:
     """Belt speed: redrawn every ``speed_change_every_s``, random and scripted stops."""
     scripted = sorted(spec.scripted_stops)
-    for (a, da), (b, _) in itertools.pairwise(scripted):
+    for (a, da), (b, db) in itertools.pairwise(scripted):
         if b < a + da + RESTART_GAP_S:
-            raise ConfigError(f"scripted_stops: the stop at {b:g} s starts before the one at "
-                              f"{a:g} s has ended and the belt has restarted")
+            raise ConfigError(f"--belt-stop {b:g}:{db:g}: expected it to start at "
+                              f"{a + da + RESTART_GAP_S:g} s or later, once the stop {a:g}:{da:g}"
+                              f" has ended and the belt has ramped up again")
+    late = [(a, da) for a, da in scripted if a >= horizon_s]
+    if late:
+        raise ConfigError(f"--belt-stop {late[0][0]:g}:{late[0][1]:g}: expected a stop before "
+                          f"the run's horizon of {horizon_s:.0f} s")
     stops = list(scripted)
     t = 0.0
     while config.stops_per_hour > 0.0:
@@ -432,8 +437,23 @@ def iteration_rows(run: FactoryRun) -> list[dict]:
     return rows
 
 
+def belt_stop_spans(schedule: SpeedSchedule) -> list[tuple[float, float]]:
+    """(onset s, restart s) of every stop in the schedule; one that never ends runs to inf."""
+    spans: list[tuple[float, float]] = []
+    onset = 0.0 if schedule.initial_speed_m_s == 0.0 else None
+    for change in schedule.changes:
+        if change.speed_m_s == 0.0 and onset is None:
+            onset = change.t_s
+        elif change.speed_m_s != 0.0 and onset is not None:
+            spans.append((onset, change.t_s))
+            onset = None
+    return spans if onset is None else [*spans, (onset, math.inf)]
+
+
 def _stops_between(schedule: SpeedSchedule, start_s: float, end_s: float) -> int:
-    return sum(1 for c in schedule.changes if c.speed_m_s == 0.0 and start_s <= c.t_s <= end_s)
+    """The stops the belt is in at some time in [start_s, end_s]."""
+    return sum(1 for onset, restart in belt_stop_spans(schedule)
+               if onset <= end_s and restart >= start_s)
 
 
 def _round(value: float | None, digits: int = 3) -> float | None:
@@ -483,6 +503,7 @@ def factory_metrics(run: FactoryRun, arrays: dict, rows: list[dict], wall_s: flo
         "max_downstream_x_w_m": max(run.log.front_x_w_m, default=None),
         "downstream_limit_x_b_m": _finite_or_none(run.layout.downstream_limit_x_b_m),
         "left_station": run.left_station,
+        "belt_stops": _stops_between(run.layout.belt.speed, 0.0, sim_s),
         "belt_stops_during_approach": sum(r["belt_stops_during_approach"] for r in rows),
         "belt_stops_during_task": sum(r["belt_stops_during_task"] for r in rows),
         **transition_metrics(arrays, run.loop.config.geometry.footprint_r, run.layout),
@@ -577,8 +598,9 @@ def render_factory(metrics: dict) -> str:
          f"{metrics['transitions_without_line_update']} of {metrics['transitions']}", "0"),
         ("line updates per transition, median",
          str(metrics["line_updates_per_transition_median"]), "1.5"),
-        ("belt stops during approach / task",
-         f"{metrics['belt_stops_during_approach']} / {metrics['belt_stops_during_task']}", "-"),
+        ("belt stops: in the run, approach / task",
+         f"{metrics['belt_stops']}: {metrics['belt_stops_during_approach']} / "
+         f"{metrics['belt_stops_during_task']}", "-"),
         ("blocked (person in the way) / safe stops",
          f"{metrics['blocked_events']} / {metrics['safe_stops']}", "-"),
         ("real-time factor", f"{metrics['real_time_factor']:.2f}"

@@ -57,7 +57,10 @@ def run_predict_evaluate(names: tuple[str, ...], config: EvaluationConfig, seed:
 
     report(f"{len(walks)} recorded walks from {data}; goals "
            + ", ".join(g.name for g in goals))
-    metrics = evaluate(walks, goals, names, config, np.random.default_rng(seed), report)
+    try:
+        metrics = evaluate(walks, goals, names, config, np.random.default_rng(seed), report)
+    except DataError as err:
+        raise DataError(f"{data}: {err}") from None
     metrics.update(seed=seed, data=str(data), layout=str(layout.source or layout.name))
     if out is not None:
         atomic_write_json(out / "predict.json", metrics)

@@ -32,11 +32,10 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from hrc.errors import UserError
-from hrc.experiments.closed_loop import SimulationConfig
+from hrc.experiments.closed_loop import MAX_SEED, SimulationConfig
 from hrc.experiments.factory import FactoryConfig, FactorySpec, run_factory
 from hrc.io import atomic_write_bytes, atomic_write_json, ensure_output_dir, fingerprint
 
-MAX_SEED = 2**31 - 1
 MAX_SEEDS = 10_000
 SEEDS_EXAMPLE = "0-29, 3 or 0-4,7,10-12"
 CSV_COLUMNS = ("seed", "iterations_asked", "iterations", "completed", "skipped", "aborted",
@@ -54,8 +53,8 @@ OnDone = Callable[[FactorySpec, dict], None]
 def parse_seeds(text: str) -> tuple[int, ...]:
     """Seeds from ``0-29``, ``3`` or ``0-4,7,10-12`` (ranges inclusive, low-high), sorted.
 
-    Each seed is in 0..2**31-1 and appears once; anything else is a :class:`UserError` whose
-    one-line message names ``--seeds``."""
+    Each seed is in 0..MAX_SEED (2**63-1) and appears once; anything else is a
+    :class:`UserError` whose one-line message names ``--seeds``."""
     seeds: list[int] = []
     for part in text.split(","):
         match = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)

@@ -81,7 +81,7 @@ def test_random_belt_schedule_speeds_and_stops():
 def test_overlapping_scripted_stops_are_one_clear_error(capsys):
     code = main(["factory", "--belt-stop", "10:5", "--belt-stop", "12:5", "--out", "/tmp/x"])
     err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1 and "scripted_stops" in err
+    assert code == 2 and err.count("\n") == 1 and "--belt-stop 12:5" in err and "19 s" in err
 
 
 def test_a_bad_factory_config_is_one_clear_error(tmp_path, capsys):

@@ -72,7 +72,7 @@ def _sweep(out: Path, seeds: str, spec: FactorySpec = SPEC, workers: int = 1,
 
 @pytest.mark.parametrize("text, seeds", [
     ("0-4", (0, 1, 2, 3, 4)), ("3", (3,)), ("0-4,7,10-12", (0, 1, 2, 3, 4, 7, 10, 11, 12)),
-    (" 7 , 2-3 ", (2, 3, 7)), ("5-5", (5,)), ("2147483647", (2**31 - 1,)),
+    (" 7 , 2-3 ", (2, 3, 7)), ("5-5", (5,)), ("9223372036854775807", (2**63 - 1,)),
 ])
 def test_seeds_are_parsed(text, seeds):
     assert parse_seeds(text) == seeds
@@ -83,7 +83,7 @@ def test_seeds_are_parsed(text, seeds):
     ("5-2", "low-high like 2-5"), ("", "expected seeds like 0-29"),
     ("a", "expected seeds like 0-29"), ("-3", "expected seeds like 0-29"),
     ("1,,2", "expected seeds like 0-29"), ("0-4,3-6", "3-4 appear more than once"),
-    ("2,2", "2 appears more than once"), ("2147483648", "0..2147483647"),
+    ("2,2", "2 appears more than once"), ("9223372036854775808", "0..9223372036854775807"),
     ("0-2147483647", "at most 10000 seeds"), ("1.5", "expected seeds like 0-29"),
 ])
 def test_bad_seeds_are_one_line_naming_the_option(text, fragment):
