@@ -35,8 +35,9 @@ MAX_STOP_S = 3600.0
 class _Parser(argparse.ArgumentParser):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        # argparse reads "-1e-3" and "-.5e2" as options; these are values (argparse-internal)
-        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+        # argparse reads "-1e-3" or "-1:5" as options; whatever starts with "-" and a digit
+        # is a value here (argparse-internal)
+        self._negative_number_matcher = re.compile(r"^-\.?\d")
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -44,7 +45,8 @@ class _Parser(argparse.ArgumentParser):
 
 def _number(name: str, unit: str, *, low: float | None = None, high: float | None = None,
             low_open: bool = False) -> Callable[[str], float]:
-    """An argparse type: a finite number within bounds, with a message naming unit and range."""
+    """An argparse type: a finite number within bounds, with a message naming unit and range
+    (the bounds stay readable as ``parse.bounds``: low, high, whether low is excluded)."""
     def parse(text: str) -> float:
         try:
             value = float(text)
@@ -59,6 +61,7 @@ def _number(name: str, unit: str, *, low: float | None = None, high: float | Non
                 f"expected a finite number{' ' + rng if rng else ''} in {unit}, got {text!r}")
         return value
     parse.__name__ = name
+    parse.bounds = (low, high, low_open)  # type: ignore[attr-defined]
     return parse
 
 
@@ -322,7 +325,7 @@ def _run_predict_evaluate(args: argparse.Namespace) -> dict[str, Any]:
 
     config = replace(EvaluationConfig(), horizons_s=args.horizons)
     metrics = run_predict_evaluate(resolve_predictors(args.predictor), config, args.seed,
-                                   args.data, args.layout, args.out)
+                                   args.data, args.layout, args.out, sys.stderr)
     _plots().plot_prediction(metrics, args.out / "fig_prediction.png")
     return metrics
 
@@ -442,6 +445,7 @@ def _count(name: str, low: int, high: int) -> Callable[[str], int]:
             raise argparse.ArgumentTypeError(f"expected {low}..{high}, got {value}")
         return value
     parse.__name__ = name
+    parse.bounds = (low, high, False)  # type: ignore[attr-defined]
     return parse
 
 

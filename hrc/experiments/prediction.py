@@ -8,7 +8,6 @@ each predictor, and the goal-classification accuracy against the fraction of the
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import TextIO
 
@@ -45,7 +44,7 @@ def resolve_predictors(name: str) -> tuple[str, ...]:
 
 def run_predict_evaluate(names: tuple[str, ...], config: EvaluationConfig, seed: int,
                          data: Path | None = None, layout_path: Path | None = None,
-                         out: Path | None = None, progress: TextIO | None = sys.stderr) -> dict:
+                         out: Path | None = None, progress: TextIO | None = None) -> dict:
     data = data or default_data_path()
     layout = load_layout(layout_path or default_layout_path())
     goals = layout_goals(layout)

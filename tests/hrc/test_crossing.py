@@ -66,3 +66,16 @@ def test_ground_truth_feedback_without_compensation_is_not_enough():
     m = crossing(compensation=False, localization="truth")
     assert 0.01 < m["max_deviation_m"] < 0.1
     assert m["final_deviation_m"] < 0.01
+
+
+@pytest.mark.parametrize("speed_m_s, approach_deg, fragment", [
+    (1e-6, 90.0, "would take 4e\\+06 s of simulated time; expected at most 3600 s"),
+    (1e-3, 10.0, "crossing of 23 m"),
+])
+def test_a_crossing_too_slow_to_finish_is_refused_before_it_runs(speed_m_s, approach_deg,
+                                                                 fragment):
+    from hrc.experiments.crossing import CrossingSpec, run_crossing
+    from navstack.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=fragment):
+        run_crossing(CrossingSpec(speed_m_s=speed_m_s, approach_deg=approach_deg))

@@ -56,3 +56,13 @@ def test_hold_on_an_already_running_belt_at_an_angle():
 def test_pose_with_overlap_puts_that_fraction_on_the_belt(overlap, heading_deg):
     pose = pose_with_overlap(ROB_AT_WORK_3, overlap, math.radians(heading_deg))
     assert overlap_fraction(ROB_AT_WORK_3, pose) == pytest.approx(overlap, abs=1e-6)
+
+
+@pytest.mark.parametrize("duration_s", [1e-9, 0.004])
+def test_a_hold_shorter_than_one_world_step_is_refused(duration_s):
+    from hrc.experiments.hold import HoldSpec, run_hold
+    from navstack.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"duration_s: expected at least one world step of "
+                                          r"0\.005 s"):
+        run_hold(HoldSpec(duration_s=duration_s))

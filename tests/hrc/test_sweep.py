@@ -6,7 +6,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -26,7 +25,6 @@ from hrc.experiments.sweep import (
     run_sweep,
     sweep_totals,
 )
-from hrc.io import ensure_output_dir
 
 SKIP = "skipped: the car would leave the station before the task ends"
 ABORT = "aborted: the car left the station during the task"
@@ -214,18 +212,6 @@ def test_out_being_a_file_is_one_line_and_exit_code_2(tmp_path, capsys):
     assert main(["factory", "sweep", "--seeds", "0", "--out", str(target)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and str(target) in err and "Traceback" not in err
-
-
-def test_output_folder_is_created_or_refused(tmp_path):
-    assert ensure_output_dir(tmp_path / "a" / "b").is_dir()
-    (tmp_path / "file").write_text("")
-    with pytest.raises(UserError, match="cannot write there"):
-        ensure_output_dir(tmp_path / "file" / "sub")
-    if os.geteuid() != 0:           # root may write anywhere
-        locked = tmp_path / "locked"
-        locked.mkdir(mode=0o500)
-        with pytest.raises(UserError, match="locked"):
-            ensure_output_dir(locked)
 
 
 def test_the_command_runs_the_sweep_and_prints_the_totals(tmp_path, capsys, monkeypatch):

@@ -8,6 +8,7 @@ import pytest
 
 from humans.datasets import default_data_path, load_trajectories
 from humans.episodes import Episode, Goal, Walk
+from humans.errors import DataError
 from humans.evaluation import (
     EvaluationConfig,
     displacement_errors,
@@ -68,6 +69,21 @@ def test_split_is_by_trajectory_disjoint_and_seeded():
     again = split_walks(walks, EvaluationConfig(), np.random.default_rng(4))
     assert {p: [w.agent_id for w in ws] for p, ws in again.items()} == \
         {p: [w.agent_id for w in ws] for p, ws in parts.items()}
+
+
+@pytest.mark.parametrize("n, sizes", [(3, [1, 1, 1]), (4, [2, 1, 1]), (5, [3, 1, 1]),
+                                      (7, [4, 1, 2])])
+def test_a_small_split_gives_every_part_a_walk(n, sizes):
+    walks = [Trajectory(f"w{k}", [0.0, 1.0], [[0.0, 0.0], [1.0, 0.0]]) for k in range(n)]
+    parts = split_walks(walks, EvaluationConfig(), np.random.default_rng(0))
+    assert [len(parts[p]) for p in ("train", "validation", "test")] == sizes
+
+
+@pytest.mark.parametrize("n", [0, 1, 2])
+def test_fewer_than_three_walks_cannot_be_split(n):
+    walks = [Trajectory(f"w{k}", [0.0, 1.0], [[0.0, 0.0], [1.0, 0.0]]) for k in range(n)]
+    with pytest.raises(DataError, match=f"expected at least 3 recorded walks .* got {n}"):
+        split_walks(walks, EvaluationConfig(), np.random.default_rng(0))
 
 
 def test_displacement_errors_of_a_shifted_oracle_equal_the_shift():

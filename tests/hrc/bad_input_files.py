@@ -1,0 +1,34 @@
+"""The malformed and awkward files the bad-input cases (test_bad_input.py) name."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hrc.layout import default_layout_path
+
+
+def write_bad_files(folder: Path) -> None:
+    """Write, in ``folder``: a file and a folder where outputs go, a layout with coincident
+    human goals, one with a UTF-8 byte-order mark, two walks (too few to split), a config with
+    an unknown key, and an output folder in which a result file's name is taken by a folder."""
+    (folder / "afile").write_text("not a folder\n")
+    (folder / "adir").mkdir()
+    (folder / "outdir_with_folder" / "factory.json").mkdir(parents=True)
+    layout = default_layout_path().read_text(encoding="utf-8")
+    (folder / "bom.toml").write_bytes(b"\xef\xbb\xbf" + layout.encode())
+    (folder / "coincident.toml").write_text(_second_goal_onto_first(layout))
+    (folder / "unknown_key.toml").write_text("no_such_key = 1\n")
+    rows = ["agent_id,t_s,x_m,y_m"] + [f"{agent},{k / 10:.1f},{0.13 * k:.3f},{2.0 * agent:.1f}"
+                                       for agent in range(2) for k in range(40)]
+    (folder / "two_walks.csv").write_text("\n".join(rows) + "\n")
+
+
+def _second_goal_onto_first(layout: str) -> str:
+    """The layout with its second [[human_goals]] moved onto the first."""
+    head, *goals = layout.split("[[human_goals]]")
+    first = dict(line.split("=", 1) for line in goals[0].splitlines()
+                 if line.startswith(("x_m", "y_m")))
+    moved = "\n".join(f"{line.split('=')[0]}={first[line.split('=')[0]]}"
+                      if line.startswith(("x_m", "y_m")) else line
+                      for line in goals[1].splitlines())
+    return "[[human_goals]]".join([head, goals[0], moved + "\n", *goals[2:]])
