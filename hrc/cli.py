@@ -74,34 +74,37 @@ def _add_belt_speed(p: argparse.ArgumentParser, default_m_s: float) -> None:
     p.add_argument("--belt-speed", type=_number("belt speed", "m/s", low=0,
                                                 high=MAX_BELT_SPEED_M_S),
                    default=default_m_s, metavar="M_S",
-                   help=f"belt speed in m/s, at most {MAX_BELT_SPEED_M_S:g} "
-                        f"(default {default_m_s:g})")
+                   help=f"belt speed in m/s, 0-{MAX_BELT_SPEED_M_S:g}, below the robot's top "
+                        f"speed of 1.2 m/s so that it can keep up (default {default_m_s:g})")
 
 
 def _add_heading(p: argparse.ArgumentParser, relative_to: str) -> None:
     p.add_argument("--heading-deg", type=_number("heading", "deg", low=-360, high=360),
                    default=0.0, metavar="DEG",
-                   help=f"robot heading relative to {relative_to} in deg (default 0)")
+                   help=f"robot heading relative to {relative_to} in deg, -360..360: one "
+                        "turn either way (default 0)")
 
 
 def _add_start_ramp(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--belt-start-ramp", type=_number("ramp", "s", low=0, high=30), default=3.0,
-                   metavar="S", help=f"{what} in s (default 3; Fig. 6a)")
+                   metavar="S", help=f"{what} in s, 0-30 (default 3, as in Fig. 6a)")
 
 
 def _add_sensing(p: argparse.ArgumentParser) -> None:
     p.add_argument("--packet-loss", type=_number("packet loss", "fraction", low=0, high=0.99),
                    default=0.0, metavar="FRACTION",
                    help="fraction of belt-encoder packets lost on the wireless link, 0-0.99 "
-                        "(default 0)")
+                        "(at 1 none would arrive; default 0)")
     p.add_argument("--outage-s", type=_number("outage", "s", low=0, high=600), default=0.0,
-                   metavar="S", help="a link outage of this many s (default 0: none)")
+                   metavar="S", help="a link outage of this many s, 0-600: longer than any "
+                                     "run (default 0: none)")
     p.add_argument("--outage-at", type=_number("outage start", "s", low=0, high=3600),
-                   default=10.0,
-                   metavar="S", help="when the link outage starts, in s (default 10)")
+                   default=10.0, metavar="S",
+                   help="when the link outage starts, in s, 0-3600 (default 10)")
     p.add_argument("--map-error-m", type=_number("map error", "m", low=-0.5, high=0.5),
                    default=0.0, metavar="M", help="error of the belt's location in the robot's "
-                   "static map, across the belt, in m (default 0)")
+                   "static map, across the belt, in m, -0.5..0.5: a quarter of the 2 m belt "
+                   "(default 0; a negative value may be given as --map-error-m -0.01)")
     _add_seed(p, "every noise source: encoders, link, cameras")
 
 
@@ -157,16 +160,17 @@ def build_parser() -> argparse.ArgumentParser:
     crossing.add_argument("--speed", type=_number("speed", "m/s", low=MIN_CROSSING_SPEED_M_S,
                                                   high=1.2),
                           default=0.3, metavar="M_S", help="robot speed along the path in m/s, "
-                          f"{MIN_CROSSING_SPEED_M_S:g}-1.2 (default 0.3; slower than "
-                          f"{MIN_CROSSING_SPEED_M_S:g} m/s a crossing would take over 7 min of "
-                          "simulated time)")
+                          f"{MIN_CROSSING_SPEED_M_S:g}-1.2: the robot's top speed; slower, a "
+                          "straight crossing would take over 400 s of simulated time (default "
+                          "0.3)")
     _add_heading(crossing, "its path")
     crossing.add_argument("--approach-deg", type=_number("approach", "deg", low=10, high=170),
                           default=90.0, metavar="DEG", help="angle between the path and the "
-                          "belt's direction of travel in deg, 10-170 (default 90: straight across)")
+                          "belt's direction of travel in deg, 10-170: shallower, the path runs "
+                          "23 m along the belt (default 90: straight across)")
     crossing.add_argument("--belt-stop-at", type=_number("stop time", "s", low=0, high=3600),
-                          default=None, metavar="S", help="the belt stops at this time in s "
-                          f"(unscheduled stop, {STOP_RAMP_S:g} s to rest)")
+                          default=None, metavar="S", help="the belt stops at this time in s, "
+                          f"0-3600 (unscheduled stop, {STOP_RAMP_S:g} s to rest)")
     crossing.add_argument("--belt-restart-at", type=_number("restart time", "s", low=0,
                                                             high=3600),
                           default=None, metavar="S",
@@ -291,8 +295,9 @@ def _add_predict(commands: Any) -> None:
                           help="one registered predictor (cv, goal, sequence, mps) or all "
                                "(default)")
     evaluate.add_argument("--horizons", type=_horizons, default=(1.0, 2.0, 3.0, 5.0),
-                          metavar="S,S,...", help="look-ahead horizons in s, at most 10 "
-                                                  "(default 1,2,3,5)")
+                          metavar="S,S,...", help="distinct look-ahead horizons in s, each "
+                                                  "> 0 and at most 10: the predictors' "
+                                                  "longest look-ahead (default 1,2,3,5)")
     _add_human_data(evaluate)
     _add_folder_output(evaluate, "results/predict", robot_config=False)
     evaluate.set_defaults(run=_run_predict_evaluate, render=_render_predict,
@@ -310,7 +315,7 @@ def _add_humans(commands: Any) -> None:
                     "the walking-speed distribution of the playback with the recordings', per "
                     "data set. Writes playback.json and fig_playback.png to --out.")
     playback.add_argument("--trials", type=_count("trials", 1, 10_000), default=20,
-                          metavar="N", help="task sequences to play (default 20)")
+                          metavar="N", help="task sequences to play, 1..10000 (default 20)")
     _add_human_data(playback)
     _add_folder_output(playback, "results/playback", robot_config=False)
     playback.set_defaults(run=_run_playback, render=_render_playback,
@@ -422,10 +427,11 @@ def _add_factory_options(p: argparse.ArgumentParser, *, iterations: int, goal_b_
                          out: str) -> None:
     """The options of a factory run shared by `hrc factory` and `hrc factory sweep`."""
     p.add_argument("--iterations", type=_count("iterations", 1, 500), default=iterations,
-                   metavar="N", help=f"cars to serve in a run (default {iterations})")
+                   metavar="N", help="cars to serve in a run, 1..500: 500 cars are about "
+                                     f"10.6 h of simulated time (default {iterations})")
     p.add_argument("--goal-b-every", type=_count("goal-b-every", 0, 500), default=goal_b_every,
-                   metavar="K", help="every K-th iteration also goes round the car to Goal-B; "
-                                     f"0 never (default {goal_b_every})")
+                   metavar="K", help="every K-th iteration also goes round the car to Goal-B, "
+                                     f"0..500; 0 never (default {goal_b_every})")
     p.add_argument("--global-planner", choices=("astar", "ompl"), default=None,
                    help="global planner by name (default: the factory config's, astar)")
     p.add_argument("--no-worker", action="store_true", help="no worker in the station")
