@@ -26,6 +26,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import pickle
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
@@ -188,7 +189,7 @@ class FactoryLog:
     """Per control cycle (t, phase, holds, velocities) and per check (safety) records."""
 
     t_s: list[float] = field(default_factory=list)
-    wall_s: list[float] = field(default_factory=list)      # perf_counter at each cycle
+    wall_s: list[float] = field(default_factory=list)      # FactoryRun.wall_elapsed_s()
     phase: list[int] = field(default_factory=list)
     holding: list[int] = field(default_factory=list)
     iteration: list[int] = field(default_factory=list)
@@ -244,6 +245,21 @@ class FactoryRun:
         self._past_limit = False
         self.left_station = 0
         self._last_t_s = 0.0
+        self._reported = 0                      # finished iterations passed to on_iteration
+        self._wall_spent_s = 0.0                # in run(), over the sessions before this one
+        self._wall_started: float | None = None     # perf_counter when this session's began
+
+    def __getstate__(self) -> dict:
+        """For pickle (a checkpoint): the wall clock is folded into the time spent so far,
+        so that a run restored in another process carries it on."""
+        state = self.__dict__.copy()
+        state["_wall_spent_s"], state["_wall_started"] = self.wall_elapsed_s(), None
+        return state
+
+    def wall_elapsed_s(self) -> float:
+        """Wall seconds spent in :meth:`run` so far, over all sessions of a resumed run."""
+        started = self._wall_started
+        return self._wall_spent_s + (0.0 if started is None else time.perf_counter() - started)
 
     def _station_car_pose(self, p_b_m: float) -> Pose2D:
         cars = self.layout.cars
@@ -324,7 +340,7 @@ class FactoryRun:
         """Log the cycle; ``pose_w`` and ``footprint_w`` are the truth."""
         executive, log = self.executive, self.log
         log.t_s.append(t_s)
-        log.wall_s.append(time.perf_counter())
+        log.wall_s.append(self.wall_elapsed_s())
         log.phase.append(PHASES.index(executive.phase))
         log.holding.append(int(executive.hold_reason is not None))
         log.iteration.append(len(executive.iterations))
@@ -349,20 +365,27 @@ class FactoryRun:
         return len(iterations) >= self.spec.iterations and iterations[-1].outcome != "running" \
             and self.executive.phase == "wait"
 
-    def run(self, on_iteration: Callable[[FactoryRun], None] | None = None) -> None:
-        """Simulate until the iterations are done or the horizon is reached;
-        ``on_iteration(executive)`` is called each time one ends."""
-        reported = 0
+    def finished_iterations(self) -> int:
+        return sum(it.outcome != "running" for it in self.executive.iterations)
 
+    def run(self, on_iteration: Callable[[FactoryRun], None] | None = None) -> None:
+        """Simulate until the iterations are done or the horizon (``horizon_s`` of simulated
+        time) is reached; ``on_iteration(run)`` is called each time one ends. It is called
+        between a control cycle and the world's step, so a copy of the run taken there (a
+        checkpoint) goes on, when run again, exactly as the run would have."""
         def stop() -> bool:
-            nonlocal reported
-            finished = [it for it in self.executive.iterations if it.outcome != "running"]
-            if on_iteration is not None and len(finished) > reported:
-                reported = len(finished)
+            finished = self.finished_iterations()
+            if on_iteration is not None and finished > self._reported:
+                self._reported = finished
                 on_iteration(self)
             return self._done()
 
-        self.loop.run(self.horizon_s, self._commander, stop)
+        self._wall_started = time.perf_counter()
+        try:
+            if not self._done():
+                self.loop.run(self.horizon_s - self.loop.world.t_s, self._commander, stop)
+        finally:
+            self._wall_spent_s, self._wall_started = self.wall_elapsed_s(), None
         if not self._done():
             self.executive.end_run(self.loop.world.t_s, f"the run's horizon of "
                                    f"{self.horizon_s:.0f} s was reached")
@@ -515,36 +538,50 @@ def run_factory(spec: FactorySpec, config: SimulationConfig | None = None,
                 progress: TextIO | None = None) -> dict:
     """Run (or, when ``out`` holds a finished run with the same settings and code, load) the
     factory evaluation. Writes ``iterations.csv`` after every iteration (atomically), then
-    ``factory.json``, ``factory.npz`` and the figures."""
+    ``factory.json``, ``factory.npz`` and the figures.
+
+    A run resumes: at every iteration's end the whole run is pickled to ``out/checkpoint.pkl``
+    (removed when the run is done), and a rerun with the same fingerprint (settings and code)
+    goes on from it, the finished iterations kept as they are; a checkpoint with another
+    fingerprint, or one that cannot be read, is ignored and the run starts over. Loading a
+    pickle runs code: the checkpoint is trusted as the user's own, in their output folder.
+    With A* a resumed run equals an uninterrupted one; OMPL's RNG is process-global, seeded
+    anew in the resuming process, so OMPL's plans after a resume may differ.
+    """
     config, factory = config or SimulationConfig(), factory or FactoryConfig()
     stamp = fingerprint(spec, config, factory)
+    run = None
     if out is not None:
         stored = _load_finished(out, stamp)
         if stored is not None:
             return {"metrics": stored, "stored": True}
-    run = FactoryRun(spec, config, factory)
-    started = time.perf_counter()
+        run = _load_checkpoint(out, stamp, progress)
+        if run is not None:       # its rows as the checkpoint saw them: heals a cut CSV write
+            atomic_write_bytes(out / "iterations.csv", rows_csv(iteration_rows(run)).encode())
+    run = run or FactoryRun(spec, config, factory)
 
     def on_iteration(current: FactoryRun) -> None:
         rows = iteration_rows(current)
         if out is not None:
+            _save_checkpoint(out, stamp, current)
             atomic_write_bytes(out / "iterations.csv", rows_csv(rows).encode())
         if progress is not None:
             done = [r for r in rows if r["outcome"] != "running"][-1]
             print(f"[{done['iteration']}/{spec.iterations}] car {done['car']}: {done['outcome']}"
                   f", task {done['task_time_s']} s, navigation {done['navigation_time_s']} s "
                   f"(sim {current.loop.world.t_s:.0f} s, wall "
-                  f"{time.perf_counter() - started:.0f} s)", file=progress, flush=True)
+                  f"{current.wall_elapsed_s():.0f} s)", file=progress, flush=True)
 
     run.run(on_iteration)
     arrays = run.arrays()
     rows = iteration_rows(run)
-    metrics = factory_metrics(run, arrays, rows, time.perf_counter() - started)
+    metrics = factory_metrics(run, arrays, rows, run.wall_elapsed_s())
     if out is not None:
         atomic_write_bytes(out / "iterations.csv", rows_csv(rows).encode())
         atomic_write_npz(out / "factory.npz", arrays)
         atomic_write_json(out / "factory.json", {"fingerprint": stamp, "spec": asdict(spec),
                                                  "metrics": metrics, "rows": rows})
+        (out / CHECKPOINT).unlink(missing_ok=True)
     return {"metrics": metrics, "rows": rows, "run": run, "arrays": arrays, "stored": False}
 
 
@@ -554,6 +591,46 @@ def _load_finished(out: Path, stamp: str) -> dict | None:
     except (OSError, ValueError):
         return None
     return stored["metrics"] if stored.get("fingerprint") == stamp else None
+
+
+CHECKPOINT = "checkpoint.pkl"
+
+
+def _save_checkpoint(out: Path, stamp: str, run: FactoryRun) -> None:
+    """The run pickled inside an envelope that names its fingerprint, so that another run's
+    checkpoint is told apart without loading (running) its pickle."""
+    envelope = {"fingerprint": stamp, "finished": run.finished_iterations(),
+                "run": pickle.dumps(run, protocol=pickle.HIGHEST_PROTOCOL)}
+    atomic_write_bytes(out / CHECKPOINT, pickle.dumps(envelope, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def _load_checkpoint(out: Path, stamp: str, progress: TextIO | None) -> FactoryRun | None:
+    """The run saved in ``out``'s checkpoint if it has the fingerprint ``stamp``; else None,
+    saying why on ``progress``."""
+    path = out / CHECKPOINT
+    if not path.exists():
+        return None
+    try:
+        envelope = pickle.loads(path.read_bytes())
+        if envelope["fingerprint"] != stamp:
+            _say(progress, f"[resume] {path} is another run's (other settings or code): "
+                           f"starting over")
+            return None
+        run, finished = pickle.loads(envelope["run"]), int(envelope["finished"])
+        if not isinstance(run, FactoryRun):
+            raise TypeError(f"expected a FactoryRun, found {type(run).__name__}")
+    except Exception as err:        # truncated, corrupt, stale: whatever pickle raises
+        _say(progress, f"[resume] {path} cannot be read ({type(err).__name__}: {err}): "
+                       f"starting over")
+        return None
+    _say(progress, f"[resume] after iteration {finished}/{run.spec.iterations} at sim "
+                   f"{run.loop.world.t_s:.0f} s (wall {run.wall_elapsed_s():.0f} s so far)")
+    return run
+
+
+def _say(progress: TextIO | None, line: str) -> None:
+    if progress is not None:
+        print(line, file=progress, flush=True)
 
 
 def render_factory(metrics: dict) -> str:

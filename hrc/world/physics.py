@@ -170,6 +170,17 @@ class MovingFloorWorld:
             float(tyres.contact_patch_length_m), *surface.belt_arrays)
         self._c_body, self._c_space = _c_handle(self.body), _c_handle(self.space)
 
+    def __getstate__(self) -> dict:
+        """The world's state for pickle (a run's checkpoint): the cffi handles cannot be
+        pickled; pymunk pickles the body and the space, which keeps the body in the space."""
+        state = self.__dict__.copy()
+        del state["_c_body"], state["_c_space"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._c_body, self._c_space = _c_handle(self.body), _c_handle(self.space)
+
     @property
     def pose_w(self) -> Pose2D:
         position = _GET_POSITION(self._c_body)

@@ -43,12 +43,25 @@ class OmplPlanner:
     """Global planner by name ``ompl``: points in W in, waypoints in W out."""
 
     def __init__(self, config: OmplConfig) -> None:
+        self.config = config
+        self._load_ompl()
+
+    def _load_ompl(self) -> None:
+        """Import OMPL and seed its RNG (one for the whole process, shared by all planners)."""
         from ompl import base, geometric, util
 
-        self.config = config
         self._base, self._geometric = base, geometric
         util.setLogLevel(util.LogLevel.LOG_WARN)
-        util.RNG.setSeed(config.seed)
+        util.RNG.setSeed(self.config.seed)
+
+    def __getstate__(self) -> dict:
+        """For pickle (a run's checkpoint): modules cannot be pickled; they are imported again
+        on loading."""
+        return {"config": self.config}
+
+    def __setstate__(self, state: dict) -> None:
+        self.config = state["config"]
+        self._load_ompl()
 
     def _check(self, costmap: Costmap, start_m: FloatArray, goal_m: FloatArray) -> None:
         for point, name in ((start_m, "start"), (goal_m, "goal")):
