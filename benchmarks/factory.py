@@ -66,7 +66,7 @@ def measure(profile: str, iterations: int, goal_b_every: int) -> dict[str, float
     result = {f"{profile}_simulated_s": simulated, f"{profile}_wall_s": wall,
               f"{profile}_real_time_factor": simulated / wall,
               f"{profile}_real_time_factor_cpu": simulated / cpu}
-    per_cycle = np.diff(np.asarray(run.log.wall_s), append=time.perf_counter())
+    per_cycle = np.diff(np.asarray(run.log.wall_s), append=run.wall_elapsed_s())
     period = float(np.median(np.diff(t)))
     for k, name in enumerate(PHASES):
         mine = phase == k

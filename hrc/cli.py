@@ -230,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "write per-run JSON, figures and summary.md to --out. A rerun resumes: "
                     "runs already written with the same settings are not recomputed.")
     _add_folder_output(summary, "results")
-    summary.set_defaults(run=_run_summary, render=_render_summary, outputs=(
+    summary.set_defaults(run=_run_summary, render=_render_summary, resumes=True, outputs=(
         "summary.md", "summary.json", "crossing.png", "hold.png", "sensing.png",
         "localization.png", "crossing_matrix.png"))
 
@@ -389,9 +389,9 @@ def _add_factory(commands: Any) -> None:
                                                     "FOR_S s, both 0-3600 and FOR_S > 0 "
                                                     "(repeatable), besides random ones")
     _add_factory_options(factory, iterations=15, goal_b_every=15, out="results/factory")
-    factory.set_defaults(run=_run_factory, render=_render_factory, outputs=(
-        "iterations.csv", "factory.json", "factory.npz", "fig8a_trajectory.png",
-        "fig8b_velocity.png", "fig9_goal_b.png"))
+    factory.set_defaults(run=_run_factory, render=_render_factory, resumes=True, outputs=(
+        "iterations.csv", "factory.json", "factory.npz", "checkpoint.pkl",
+        "fig8a_trajectory.png", "fig8b_velocity.png", "fig9_goal_b.png"))
     subcommands = factory.add_subparsers(
         dest="factory_command", required=False, parser_class=_Parser, title="subcommand",
         metavar="[sweep]", description="optional; its options go after it, e.g. `hrc factory "
@@ -419,7 +419,7 @@ def _add_factory_sweep(subcommands: Any) -> None:
                                          f"1 runs in this process (default {workers}: the "
                                          "CPUs)")
     _add_factory_options(sweep, iterations=6, goal_b_every=3, out="results/factory_sweep")
-    sweep.set_defaults(run=_run_factory_sweep, render=_render_factory_sweep,
+    sweep.set_defaults(run=_run_factory_sweep, render=_render_factory_sweep, resumes=True,
                        outputs=("sweep.csv", "sweep.json"))
 
 
@@ -658,9 +658,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hrc: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("hrc: interrupted; results written so far are kept", file=sys.stderr)
+        print(f"hrc: interrupted; {_kept(args)}", file=sys.stderr)
         return 130
     return _print_result(args, metrics)
+
+
+def _kept(args: argparse.Namespace) -> str:
+    """What an interrupted command leaves: those that write results as they go resume."""
+    if not getattr(args, "resumes", False):
+        return "nothing was written"
+    return (f"the results finished so far are kept in {args.out}, and the same command "
+            f"resumes after them")
 
 
 def _print_result(args: argparse.Namespace, metrics: Any) -> int:

@@ -198,14 +198,28 @@ class FloorCamera:
         # each tile repeated past its end, far enough that the texels of one view lie inside
         # it without wrapping (see _sample): the view spans at most sqrt(2) times its side
         reach = math.sqrt(2.0) * (self._fine.image_px - 1) * self._fine.m_per_px
-        pad = 2 * math.ceil(reach / config.texture_m_per_px) + 4
-        self._floor_extended = np.pad(self.floor_tile, ((0, pad), (0, pad)), mode="wrap")
-        self._belt_extended = np.pad(self.belt_tile, ((0, pad), (0, pad)), mode="wrap")
-        size = config.texture_tile_px                 # the tiles: views of their extensions
-        self.floor_tile = self._floor_extended[:size, :size]
-        self.belt_tile = self._belt_extended[:size, :size]
+        self._pad_px = 2 * math.ceil(reach / config.texture_m_per_px) + 4
+        self._extend_tiles()
         self._vignette = self._vignetting()
         self._mount_poses_r = config.mount_poses_r
+
+    def _extend_tiles(self) -> None:
+        pad, size = self._pad_px, self.config.texture_tile_px
+        self._floor_extended = np.pad(self.floor_tile, ((0, pad), (0, pad)), mode="wrap")
+        self._belt_extended = np.pad(self.belt_tile, ((0, pad), (0, pad)), mode="wrap")
+        self.floor_tile = self._floor_extended[:size, :size]   # the tiles: views of them
+        self.belt_tile = self._belt_extended[:size, :size]
+
+    def __getstate__(self) -> dict:
+        """For pickle (a factory checkpoint): the tiles without their extensions, which are
+        rebuilt from them on loading (they are most of the camera's memory)."""
+        state = self.__dict__.copy()
+        del state["_floor_extended"], state["_belt_extended"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._extend_tiles()
 
     def _vignetting(self) -> np.ndarray:
         n = self.config.image_px

@@ -129,3 +129,16 @@ def test_config_is_strict():
         from_table(FloorCameraConfig, {"fov": 0.2}, prefix="camera.")
     loaded = from_table(FloorCameraConfig, {"mounts_r": [[0.4, 0.2], [-0.4, -0.2]]})
     assert loaded.mount_poses_r[1] == Pose2D(-0.4, -0.2, 0.0)
+
+
+def test_a_pickled_camera_renders_the_same_images_and_pickles_small():
+    import pickle
+
+    camera = _camera(FloorCameraConfig(), seed=3)
+    blob = pickle.dumps(camera)
+    copy = pickle.loads(blob)
+    for t_s, pose in ((1.0, Pose2D(0.2, 0.01, 0.4)), (7.5, Pose2D(-0.3, 0.6, -1.2))):
+        assert np.array_equal(camera.render(pose, t_s), copy.render(pose, t_s))
+    assert np.shares_memory(copy.floor_tile, copy._floor_extended)
+    extensions = camera._floor_extended.nbytes + camera._belt_extended.nbytes
+    assert len(blob) < 0.5 * extensions
