@@ -451,9 +451,11 @@ class _Belt(StrictConfig):
 
 @dataclass(frozen=True, kw_only=True)
 class _SpeedChange(StrictConfig):
-    t_s: float = _required(unit="s", ge=0.0, doc="time the change starts")
+    t_s: float = _required(unit="s", ge=0.0, le=86400.0,
+                           doc="time the change starts (within a day: every run's horizon)")
     speed_m_s: float = _required(unit="m/s", ge=-1.0, le=1.0, doc="signed speed after it")
-    ramp_s: float = param(0.0, unit="s", ge=0.0, doc="duration of the linear ramp")
+    ramp_s: float = param(0.0, unit="s", ge=0.0, le=600.0,
+                          doc="duration of the linear ramp (a belt ramps in seconds, <= 10 min)")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -283,9 +283,9 @@ class TaskConfig(StrictConfig):
     rate_hz: float = param(10.0, gt=0.0, le=1000.0, unit="Hz",
                            doc="sampling rate of the episode's trace")
     task_order: tuple[int, ...] = param(
-        (0, 1, 2, 3), ge=0,
-        doc="the usual cycle over the goals (indices): rack, table, line-upstream, "
-            "line-downstream, back to rack")
+        (0, 1, 2, 3), ge=0, le=999,
+        doc="the usual cycle over the goals (indices, a permutation of 0..n-1): rack, table, "
+            "line-upstream, line-downstream, back to rack")
     follow_order_probability: float = param(
         0.75, ge=0.0, le=1.0, doc="chance the next goal is the next in task_order; else "
                                   "uniform among the other goals")

@@ -48,7 +48,7 @@ class WheelCommands:
 class ControllerConfig(StrictConfig):
     compensation: CompensationConfig = CompensationConfig()
     steering: SteeringConfig = SteeringConfig()
-    min_wheel_speed_m_s: float = param(0.01, gt=0.0, unit="m/s",
+    min_wheel_speed_m_s: float = param(0.01, gt=0.0, le=0.05, unit="m/s",  # < the 0.08 m/s belt
                                        doc="below this a wheel keeps its angle and drives the "
                                            "part of its velocity along it")
 

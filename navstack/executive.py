@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from navstack.config import StrictConfig, param
-from navstack.errors import PlanningError
+from navstack.errors import ConfigError, PlanningError
 from navstack.geometry import Pose2D, Twist2D, norm_xy, wrap_scalar
 from navstack.map import CarLine
 from navstack.planning.navigator import FloorDisplacement, Navigator, Obstacles
@@ -74,10 +74,12 @@ class ExecutiveConfig(StrictConfig):
                                    doc="work at Goal-A, station keeping beside the car")
     task_b_duration_s: float = param(10.0, gt=0.0, le=3600.0, unit="s",
                                      doc="work at Goal-B")
-    depart_car_x_b_m: float = param(-2.5, unit="m",
-                                    doc="leave Start when the next car's centre passes this x_B")
-    station_exit_x_b_m: float = param(6.0, unit="m",
-                                      doc="a car whose centre passes this x_B has left the station")
+    depart_car_x_b_m: float = param(-2.5, ge=-100.0, le=100.0, unit="m",
+                                    doc="leave Start when the next car's centre passes this x_B "
+                                        "(within 100 m of the station)")
+    station_exit_x_b_m: float = param(6.0, ge=-100.0, le=100.0, unit="m",
+                                      doc="a car whose centre passes this x_B has left the station "
+                                          "(within 100 m)")
     goal_tolerance_m: float = param(0.02, gt=0.0, le=1.0, unit="m")
     heading_tolerance_deg: float = param(3.0, gt=0.0, le=180.0, unit="deg")
     settle_radius_m: float = param(0.10, gt=0.0, le=2.0, unit="m",
@@ -103,6 +105,12 @@ class ExecutiveConfig(StrictConfig):
     max_recoveries: int = param(2, ge=0, le=100,
                                 doc="recoveries in an iteration before its task is given up")
     tracker: TrackerConfig = TrackerConfig()
+
+    def validate(self) -> None:
+        if not self.depart_car_x_b_m < self.station_exit_x_b_m:
+            raise ConfigError(f"depart_car_x_b_m: expected < station_exit_x_b_m "
+                              f"({self.station_exit_x_b_m:g} m: a car must reach the departure "
+                              f"point before it leaves the station), got {self.depart_car_x_b_m:g}")
 
 
 @dataclass(frozen=True)

@@ -93,16 +93,19 @@ _CORNER_X, _CORNER_Y, _CORNER_MOVING = range(3)
 
 @dataclass(frozen=True)
 class EkfConfig(StrictConfig):
-    initial_sigma_xy_m: float = param(0.02, gt=0.0, unit="m")
-    initial_sigma_theta_rad: float = param(0.01, gt=0.0, unit="rad")
-    initial_sigma_p_b_m: float = param(0.05, gt=0.0, unit="m")
-    velocity_noise_m2_s: float = param(1e-4, gt=0.0, unit="m^2/s",
+    initial_sigma_xy_m: float = param(0.02, gt=0.0, le=5.0, unit="m")  # a start pose, not a hall
+    initial_sigma_theta_rad: float = param(0.01, gt=0.0, le=math.pi,  # pi: heading unknown
+                                           unit="rad")
+    initial_sigma_p_b_m: float = param(0.05, gt=0.0, le=10.0, unit="m")  # > a car spacing (6 m)
+    # a diffusion of 1 per s drifts 0.1 m (rad) in a 10 ms cycle: no odometry or belt model left
+    velocity_noise_m2_s: float = param(1e-4, gt=0.0, le=1.0, unit="m^2/s",
                                        doc="position diffusion of odometry errors")
-    yaw_rate_noise_rad2_s: float = param(1e-5, gt=0.0, unit="rad^2/s")
-    belt_noise_m2_s: float = param(1e-6, gt=0.0, unit="m^2/s",
+    yaw_rate_noise_rad2_s: float = param(1e-5, gt=0.0, le=1.0, unit="rad^2/s")
+    belt_noise_m2_s: float = param(1e-6, gt=0.0, le=1.0, unit="m^2/s",
                                    doc="belt-position diffusion besides the speed sigma")
-    gate_chi2: float = param(9.21, gt=0.0, doc="association gate (99 % for 2 dof)")
-    overlap_margin_m: float = param(0.3, ge=0.0, unit="m",
+    gate_chi2: float = param(9.21, gt=0.0, le=100.0,  # 99.99 % for 2 dof is 18.4
+                             doc="association gate (99 % for 2 dof)")
+    overlap_margin_m: float = param(0.3, ge=0.0, le=5.0, unit="m",  # a car is 4.5 m long
                                     doc="a measured segment may stick out of the mapped one")
     rectification: bool = param(True, doc="Eq. 4: add the surface velocity to odometry")
 

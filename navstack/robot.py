@@ -23,16 +23,17 @@ WHEEL_NAMES = ("FL", "FR", "BL", "BR")
 class SwerveGeometry(StrictConfig):
     """Geometry and actuator limits of a four-wheel swerve base."""
 
-    wheel_positions_m: tuple[tuple[float, float], ...] = param(
+    wheel_positions_m: tuple[tuple[float, float], ...] = param(  # inside a <= 3 m footprint
         ((0.368, 0.184), (0.368, -0.134), (-0.368, 0.134), (-0.368, -0.184)), unit="m",
-        doc="steering axes (x, y) in R, order FL, FR, BL, BR")
-    wheel_radius_m: float = param(0.08, unit="m", gt=0.0)
-    footprint_length_m: float = param(1.03, unit="m", gt=0.0)
-    footprint_width_m: float = param(0.57, unit="m", gt=0.0)
-    max_drive_rate_rad_s: float = param(12.3, unit="rad/s", gt=0.0)
-    max_steer_rate_rad_s: float = param(6.0, unit="rad/s", gt=0.0,
+        ge=-1.5, le=1.5, doc="steering axes (x, y) in R, order FL, FR, BL, BR")
+    wheel_radius_m: float = param(0.08, unit="m", gt=0.0, le=0.5)  # AMR wheels are 0.05-0.3 m
+    # a base longer or wider than 3 m does not fit the 6 x 5 m workstation
+    footprint_length_m: float = param(1.03, unit="m", gt=0.0, le=3.0)
+    footprint_width_m: float = param(0.57, unit="m", gt=0.0, le=3.0)
+    max_drive_rate_rad_s: float = param(12.3, unit="rad/s", gt=0.0, le=100.0)  # ~950 rpm
+    max_steer_rate_rad_s: float = param(6.0, unit="rad/s", gt=0.0, le=30.0,  # ~5 turns/s
                                         doc="steering motor rate limit (assumed)")
-    max_speed_m_s: float = param(1.2, unit="m/s", gt=0.0)
+    max_speed_m_s: float = param(1.2, unit="m/s", gt=0.0, le=3.0)  # beyond AMR speeds near people
 
     def validate(self) -> None:
         if len(self.wheel_positions_m) != 4:

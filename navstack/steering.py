@@ -45,9 +45,12 @@ class SteeringLoop(Protocol):
 
 @dataclass(frozen=True)
 class SpringDamperConfig(StrictConfig):
-    spring: float = param(15.0, gt=0.0, unit="1/s^2 per virtual kg", doc="virtual spring")
-    damping: float = param(2.75, gt=0.0, unit="1/s per virtual kg", doc="virtual damper")
-    virtual_mass: float = param(0.1, gt=0.0, doc="virtual mass")
+    # vendor: k 15, d 2.75, m 0.1; ~70x these (100x m) no longer models a steering motor
+    spring: float = param(15.0, gt=0.0, le=1000.0, unit="1/s^2 per virtual kg",
+                          doc="virtual spring")
+    damping: float = param(2.75, gt=0.0, le=200.0, unit="1/s per virtual kg",
+                           doc="virtual damper")
+    virtual_mass: float = param(0.1, gt=0.0, le=10.0, doc="virtual mass")
 
 
 class SpringDamperSteering:
@@ -88,8 +91,10 @@ def spring_damper_rates(target_rad: FloatArray, measured_rad: FloatArray, rate: 
 
 @dataclass(frozen=True)
 class PDConfig(StrictConfig):
-    kp: float = param(25.0, gt=0.0, unit="1/s", doc="proportional gain")
-    kd: float = param(0.0, ge=0.0, doc="derivative gain on the angle error")
+    kp: float = param(25.0, gt=0.0, le=200.0, unit="1/s",  # 200 x 0.01 s = 2: diverges at 100 Hz
+                      doc="proportional gain")
+    kd: float = param(0.0, ge=0.0, lt=1.0,  # the loop's poles multiply to -kd: >= 1 diverges
+                      doc="derivative gain on the angle error")
 
 
 class PDSteering:

@@ -112,8 +112,8 @@ class StraightLine:
 class TrackerConfig(StrictConfig):
     position_gain_1_s: float = param(2.0, gt=0.0, le=50.0, unit="1/s")
     heading_gain_1_s: float = param(2.0, gt=0.0, le=50.0, unit="1/s")
-    max_speed_m_s: float = param(1.2, gt=0.0, unit="m/s")
-    max_yaw_rate_rad_s: float = param(1.0, gt=0.0, unit="rad/s")
+    max_speed_m_s: float = param(1.2, gt=0.0, le=3.0, unit="m/s")  # beyond AMR speeds near people
+    max_yaw_rate_rad_s: float = param(1.0, gt=0.0, le=10.0, unit="rad/s")  # ~1.6 turns/s
 
 
 class PoseTracker:

@@ -15,6 +15,7 @@ Everything is logged at every world step for metrics and figures.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -33,6 +34,7 @@ from hrc.world.physics import MovingFloorWorld, WorldConfig
 from hrc.world.sensors import SensorsConfig
 from navstack.config import StrictConfig, param
 from navstack.controller import ControllerConfig, SwerveController
+from navstack.errors import ConfigError
 from navstack.features import FeatureConfig
 from navstack.geometry import FloatArray, Pose2D, Twist2D
 from navstack.localization import EkfConfig
@@ -57,6 +59,54 @@ class SimulationConfig(StrictConfig):
     features: FeatureConfig = FeatureConfig()
     ekf: EkfConfig = EkfConfig()
     tracker: TrackerConfig = TrackerConfig()
+
+    def validate(self) -> None:
+        # ClosedLoop controls at the first world step at or after each control time, but tells
+        # the controller the period 1 / control_rate_hz: the two agree only for a whole number
+        # of world steps per control period (dm_control's _check_timesteps_divisible)
+        step_rate_hz = 1.0 / self.world.dt_s
+        steps = step_rate_hz / self.control_rate_hz
+        if abs(steps - round(steps)) > 1e-9 * steps:    # also refuses < 1 step (round 0 or 1)
+            nearest = sorted({max(1, math.floor(steps)), max(1, math.ceil(steps))})
+            rates = " or ".join(f"{step_rate_hz / n:.12g} Hz ({n} step{'s' * (n > 1)})"
+                                for n in nearest)
+            raise ConfigError(
+                f"control_rate_hz: expected a whole divisor of the world's step rate "
+                f"1 / world.dt_s = {step_rate_hz:.6g} Hz (a whole number of world steps per "
+                f"control period), got {self.control_rate_hz:.6g} Hz ({steps:.4g} steps); "
+                f"nearest valid: {rates}")
+        self._check_steering_loop()
+        cameras = len(self.sensors.floor_camera.mounts_r)
+        if len(self.perception.camera_mounts_r) != cameras:
+            raise ConfigError(f"perception.camera_mounts_r: expected one mount per camera of "
+                              f"sensors.floor_camera.mounts_r ({cameras}), got "
+                              f"{len(self.perception.camera_mounts_r)}")
+        if self.perception.camera_image_px != self.sensors.floor_camera.image_px:
+            raise ConfigError(f"perception.camera_image_px: expected the cameras' "
+                              f"sensors.floor_camera.image_px ({self.sensors.floor_camera.image_px}"
+                              f" px), got {self.perception.camera_image_px} px")
+
+    def _check_steering_loop(self) -> None:
+        """The chosen steering loop must be stable at the control rate: the Jury conditions of
+        the loop closed on an ideal steering axis (angle += rate dt); the motor's lag only
+        makes it worse."""
+        steering, dt_s = self.controller.steering, 1.0 / self.control_rate_hz
+        if steering.loop == "pd":
+            pd = steering.pd
+            margin = pd.kd + 0.5 * pd.kp * dt_s         # e' = (1 - kp dt - kd) e + kd e_prev
+            if margin >= 1.0:
+                raise ConfigError(
+                    f"controller.steering.pd: expected kd + kp / (2 control_rate_hz) < 1 (the "
+                    f"loop diverges beyond), got {pd.kd:g} + {pd.kp:g} / "
+                    f"{2 * self.control_rate_hz:g} = {margin:.4g}")
+        elif steering.loop == "spring_damper":
+            sd = steering.spring_damper
+            margin = (sd.spring * dt_s**2 + 2.0 * sd.damping * dt_s) / sd.virtual_mass
+            if margin >= 4.0:                           # (implies damping dt / mass < 2)
+                raise ConfigError(
+                    f"controller.steering.spring_damper: expected (spring dt^2 + 2 damping dt) / "
+                    f"virtual_mass < 4 at dt = 1 / control_rate_hz = {dt_s:g} s (the loop "
+                    f"diverges beyond), got {margin:.4g}")
 
 
 @dataclass(frozen=True)

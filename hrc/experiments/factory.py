@@ -66,13 +66,20 @@ class FactoryConfig(StrictConfig):
     worker: WorkerConfig = WorkerConfig()
     belt_speed_m_s: float = param(0.0789, gt=0.0, le=0.2, unit="m/s")
     belt_speed_sd_m_s: float = param(0.0017, ge=0.0, le=0.05, unit="m/s")
-    speed_change_every_s: float = param(30.0, gt=1.0, unit="s")
+    speed_change_every_s: float = param(30.0, gt=1.0, le=86400.0, unit="s")  # a day: never redrawn
     stops_per_hour: float = param(4.0, ge=0.0, le=120.0, unit="1/h")
-    stop_min_s: float = param(5.0, ge=0.0, unit="s")
-    stop_max_s: float = param(20.0, ge=0.0, unit="s")
+    # a stop longer than an hour outlasts every run and every car at the station (~165 s)
+    stop_min_s: float = param(5.0, ge=0.0, le=3600.0, unit="s")
+    stop_max_s: float = param(20.0, ge=0.0, le=3600.0, unit="s")
     check_rate_hz: float = param(20.0, gt=0.0, le=1000.0, unit="Hz")
-    map_margin_m: float = param(8.0, gt=0.0, unit="m",
-                                doc="the costmap reaches this far along the line from x_W = 0")
+    map_margin_m: float = param(8.0, gt=0.0, le=50.0, unit="m",
+                                doc="the costmap reaches this far along the line from x_W = 0 "
+                                    "(<= 50 m: beyond a ~30 m hall)")
+
+    def validate(self) -> None:
+        if self.stop_min_s > self.stop_max_s:
+            raise ConfigError(f"stop_min_s: expected <= stop_max_s ({self.stop_max_s:g} s), "
+                              f"got {self.stop_min_s:g} s")
 
 
 @dataclass(frozen=True)

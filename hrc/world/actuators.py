@@ -29,11 +29,13 @@ from navstack.kinematics import WheelStates, per_wheel
 @dataclass(frozen=True)
 class ActuatorConfig(StrictConfig):
     drive_time_constant_s: float = param(0.02, gt=0.0, le=1.0, unit="s")
-    max_drive_accel_rad_s2: float = param(40.0, gt=0.0, unit="rad/s^2")
+    max_drive_accel_rad_s2: float = param(40.0, gt=0.0, le=1000.0,  # x 0.08 m: 80 m/s^2, 8 g
+                                          unit="rad/s^2")
     steer_time_constant_s: float = param(0.01, gt=0.0, le=1.0, unit="s")
-    steer_encoder_counts_per_rev: int = param(16384, ge=16)
-    steer_encoder_noise_rad: float = param(0.0005, ge=0.0, unit="rad")
-    drive_encoder_noise_rad_s: float = param(0.005, ge=0.0, unit="rad/s")
+    steer_encoder_counts_per_rev: int = param(16384, ge=16, le=2**24)  # 24 bit: the finest made
+    steer_encoder_noise_rad: float = param(0.0005, ge=0.0, le=0.1, unit="rad")  # 6 deg: broken
+    drive_encoder_noise_rad_s: float = param(0.005, ge=0.0, le=1.0,  # x 0.08 m: the belt speed
+                                             unit="rad/s")
 
 
 def first_order_gain(time_constant_s: float, dt_s: float) -> float:

@@ -39,17 +39,18 @@ from navstack.surface import SpeedSchedule
 class BeltEncoderConfig(StrictConfig):
     rate_hz: float = param(30.0, gt=0.0, le=10000.0, unit="Hz",
                            doc="encoder sample and send rate")
-    speed_noise_m_s: float = param(0.0017, ge=0.0, unit="m/s",
+    speed_noise_m_s: float = param(0.0017, ge=0.0, le=0.1, unit="m/s",  # > the 0.08 m/s belt
                                    doc="1-sigma Gaussian noise of a speed sample")
-    quantum_m_s: float = param(0.0002, ge=0.0, unit="m/s",
+    quantum_m_s: float = param(0.0002, ge=0.0, le=0.02, unit="m/s",  # a quarter of the belt speed
                                doc="encoder speed resolution (0: not quantised)")
     latency_s: float = param(0.04, ge=0.0, le=10.0, unit="s", doc="mean link latency")
     jitter_s: float = param(0.015, ge=0.0, le=10.0, unit="s",
                             doc="1-sigma Gaussian latency jitter (latency never negative)")
     packet_loss: float = param(0.0, ge=0.0, lt=1.0, doc="fraction of packets lost")
     reorder: bool = param(True, doc="jitter may deliver packets out of order (false: FIFO)")
-    outage_start_s: float = param(0.0, ge=0.0, unit="s", doc="start of a link outage")
-    outage_s: float = param(0.0, ge=0.0, unit="s",
+    # a day of simulated time: beyond every run's horizon
+    outage_start_s: float = param(0.0, ge=0.0, le=86400.0, unit="s", doc="start of a link outage")
+    outage_s: float = param(0.0, ge=0.0, le=86400.0, unit="s",
                             doc="length of the outage (0: none); nothing arrives during it")
 
     @property

@@ -76,18 +76,19 @@ class FloorCameraConfig(StrictConfig):
                                                    unit="grey levels")
     vignetting: float = param(0.1, ge=0.0, lt=1.0, doc="darkening at the image corners")
     supersample: int = param(3, ge=1, le=8, doc="floor samples per pixel along each axis")
-    mounts_r: tuple[tuple[float, float], ...] = param(CORNER_MOUNTS_R, unit="m",
-                                                      doc="camera positions in R")
+    mounts_r: tuple[tuple[float, float], ...] = param(CORNER_MOUNTS_R, unit="m",  # <= 3 m base
+                                                      ge=-1.5, le=1.5, doc="camera positions in R")
     texture_m_per_px: float = param(0.001, gt=0.0, le=0.05, unit="m")
     texture_tile_px: int = param(1024, ge=64, le=8192, doc="side of the periodic texture tiles")
     floor_grey: float = param(165.0, ge=0.0, le=255.0, unit="grey levels")
     floor_texture_grey: float = param(16.0, ge=0.0, le=128.0, unit="grey levels", doc="std")
     belt_grey: float = param(70.0, ge=0.0, le=255.0, unit="grey levels")
     belt_texture_grey: float = param(10.0, ge=0.0, le=128.0, unit="grey levels", doc="std")
-    slat_pitch_m: float = param(0.08, gt=0.0, unit="m", doc="belt slats across the travel")
+    slat_pitch_m: float = param(0.08, gt=0.0, le=1.0, unit="m",  # conveyor slats: cm to dm
+                                doc="belt slats across the travel")
     slat_grey_sigma: float = param(6.0, ge=0.0, le=128.0, unit="grey levels",
                                    doc="brightness spread between slats")
-    seam_width_m: float = param(0.004, ge=0.0, unit="m")
+    seam_width_m: float = param(0.004, ge=0.0, le=0.1, unit="m")  # a seam, not a gap
     seam_darkening_grey: float = param(60.0, ge=0.0, le=255.0, unit="grey levels")
 
     def validate(self) -> None:

@@ -56,17 +56,31 @@ from navstack.surface import Surface, belt_velocities, segment_velocity
 class WorldConfig(StrictConfig):
     dt_s: float = param(0.005, gt=0.0, le=0.02, unit="s", doc="fixed world step")
     substeps: int = param(5, ge=1, le=100, doc="tyre-force and pymunk substeps per step")
-    robot_mass_kg: float = param(120.0, gt=0.0, unit="kg")
-    gravity_m_s2: float = param(9.81, gt=0.0, unit="m/s^2")
+    # Rob@Work 3: 120 kg + 150 kg payload; the tyre and drive models are not made for > 500 kg
+    robot_mass_kg: float = param(120.0, gt=0.0, le=500.0, unit="kg")
+    gravity_m_s2: float = param(9.81, gt=0.0, le=20.0, unit="m/s^2")  # a factory on Earth: 9.81
     tyres: TyreConfig = TyreConfig()
     actuators: ActuatorConfig = ActuatorConfig()
 
     MAX_SUBSTEP_S = 0.005     # the stiff tyre law (slip damping 4 C / m ~ 83 1/s) needs this
+    # the explicit tyre law scales the slip by 1 - 4 C h / m per substep h: it overshoots
+    # beyond 1 and chatters beyond 2; Rob@Work 3's yaw mode is ~1.4 times faster, hence 1
+    MAX_SLIP_DECAY_PER_SUBSTEP = 1.0
 
     def validate(self) -> None:
-        if self.dt_s / self.substeps > self.MAX_SUBSTEP_S * (1.0 + 1e-9):
+        substep_s = self.dt_s / self.substeps
+        if substep_s > self.MAX_SUBSTEP_S * (1.0 + 1e-9):
             raise ConfigError(f"substeps: expected dt_s / substeps <= {self.MAX_SUBSTEP_S} s "
-                              f"(the tyre law is stiff), got {self.dt_s / self.substeps:g} s")
+                              f"(the tyre law is stiff), got {substep_s:g} s")
+        decay = 4.0 * self.tyres.slip_stiffness_n_s_m * substep_s / self.robot_mass_kg
+        if decay > self.MAX_SLIP_DECAY_PER_SUBSTEP:
+            lightest = 4.0 * self.tyres.slip_stiffness_n_s_m * substep_s \
+                / self.MAX_SLIP_DECAY_PER_SUBSTEP
+            raise ConfigError(
+                f"robot_mass_kg: expected 4 * tyres.slip_stiffness_n_s_m * dt_s / substeps / "
+                f"robot_mass_kg <= {self.MAX_SLIP_DECAY_PER_SUBSTEP:g} (the explicit tyre law "
+                f"chatters beyond), got {decay:.3g}: a mass >= {lightest:.4g} kg, more substeps "
+                f"or softer tyres")
 
 
 # pymunk-internal, relied on as of pymunk 7.4.0: the chipmunk C functions (pymunk's cffi

@@ -31,7 +31,8 @@ from navstack.geometry import FloatArray
 
 @dataclass(frozen=True)
 class TyreConfig(StrictConfig):
-    slip_stiffness_n_s_m: float = param(2500.0, gt=0.0, unit="N/(m/s)",
+    # 40x the default: a 120 kg base would need 0.3 ms substeps (WorldConfig.validate)
+    slip_stiffness_n_s_m: float = param(2500.0, gt=0.0, le=1e5, unit="N/(m/s)",
                                         doc="force per slip velocity in the linear region")
     friction_coefficient: float = param(0.8, gt=0.0, le=2.0, doc="tyre-floor friction")
     contact_patch_length_m: float = param(0.03, ge=0.0, le=0.2, unit="m")

@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from navstack.config import StrictConfig, param
+from navstack.errors import ConfigError
 from navstack.geometry import FloatArray, Pose2D, point_polygon_distance_m, rotate_xy
 
 # (frame, x m, y m): "W" world, "I" the car at the station (x_I along the car, y_I left)
@@ -52,8 +53,14 @@ class WorkerConfig(StrictConfig):
                                     doc="stop while the robot is this close ahead")
     give_way_s: float = param(3.0, gt=0.0, le=60.0, unit="s",
                               doc="after waiting this long for the robot, walk on round it")
-    station_x_w_m: float = param(-1.0, unit="m",
-                                 doc="the car whose centre is nearest this x_W is 'the car'")
+    station_x_w_m: float = param(-1.0, ge=-100.0, le=100.0, unit="m",
+                                 doc="the car whose centre is nearest this x_W is 'the car' "
+                                     "(within 100 m of W's origin)")
+
+    def validate(self) -> None:
+        if self.dwell_max_s < self.dwell_min_s:
+            raise ConfigError(f"dwell_max_s: expected >= dwell_min_s ({self.dwell_min_s:g} s), "
+                              f"got {self.dwell_max_s:g} s")
 
 
 class ScriptedWorker:

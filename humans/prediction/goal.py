@@ -48,6 +48,7 @@ from humans.prediction._walks import ComplexArray, IntArray, Phase, PhaseConfig,
 from humans.prediction.base import Prediction, register
 from humans.trajectory import FloatArray, Trajectory
 from navstack.config import StrictConfig, param
+from navstack.errors import ConfigError
 
 CALIBRATION_FRACTIONS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 SIGMA_GRID_POINTS = 31
@@ -73,6 +74,11 @@ class GoalConfig(StrictConfig):
     stand_sigma_min_m: float = param(0.02, gt=0.0, le=10.0, unit="m",
                                      doc="floor of the standing spread")
     phase: PhaseConfig = PhaseConfig()
+
+    def validate(self) -> None:
+        if self.sigma_min_m > self.sigma_max_m:
+            raise ConfigError(f"sigma_min_m: expected <= sigma_max_m ({self.sigma_max_m:g} m), "
+                              f"got {self.sigma_min_m:g} m")
 
 
 class GoalPredictor(_walks.PhasePredictor):

@@ -32,7 +32,8 @@ SQRT2 = math.sqrt(2.0)
 
 @dataclass(frozen=True)
 class AStarConfig(StrictConfig):
-    cost_weight: float = param(5.0, ge=0.0, doc="w: how much a cell's cost lengthens a step")
+    cost_weight: float = param(5.0, ge=0.0, le=1000.0,
+                               doc="w: how much a cell's cost lengthens a step (at most 1000x)")
 
 
 @dataclass(frozen=True)

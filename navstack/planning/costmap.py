@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike
 from scipy import ndimage
 
 from navstack.config import StrictConfig, param
+from navstack.errors import ConfigError
 from navstack.geometry import FloatArray
 
 LETHAL = 1.0
@@ -46,12 +47,20 @@ LETHAL = 1.0
 @dataclass(frozen=True)
 class CostmapConfig(StrictConfig):
     resolution_m: float = param(0.05, gt=0.0, le=1.0, unit="m", doc="cell size")
-    inscribed_radius_m: float = param(0.30, ge=0.0, unit="m",
-                                      doc="closest the robot centre may come to an obstacle")
-    inflation_radius_m: float = param(1.0, ge=0.0, unit="m", doc="where the cost reaches 0")
-    cost_scaling_1_m: float = param(3.0, gt=0.0, unit="1/m", doc="decay rate k")
+    inscribed_radius_m: float = param(0.30, ge=0.0, le=3.0, unit="m",
+                                      doc="closest the robot centre may come to an obstacle "
+                                          "(<= 3 m: the longest base)")
+    inflation_radius_m: float = param(1.0, ge=0.0, le=10.0, unit="m",
+                                      doc="where the cost reaches 0 (<= 10 m: a third of a hall)")
+    cost_scaling_1_m: float = param(3.0, gt=0.0, le=100.0, unit="1/m",
+                                    doc="decay rate k (<= 100: an e-fold per cm, < a cell)")
     max_free_cost: float = param(0.8, gt=0.0, lt=1.0,
                                  doc="c_max, the cost just outside the inscribed radius")
+
+    def validate(self) -> None:
+        if self.inflation_radius_m < self.inscribed_radius_m:
+            raise ConfigError(f"inflation_radius_m: expected >= inscribed_radius_m "
+                              f"({self.inscribed_radius_m:g} m), got {self.inflation_radius_m:g}")
 
 
 class Costmap:

@@ -77,28 +77,36 @@ _TINY_M = 1e-12
 
 @dataclass(frozen=True)
 class ElasticBandConfig(StrictConfig):
-    contraction_gain: float = param(1.0, gt=0.0, doc="k_c: weight of the internal tension force")
-    repulsion_gain: float = param(1.0, ge=0.0, unit="1/m",
+    # the gains weigh forces against each other: beyond 100 one swamps the other
+    contraction_gain: float = param(1.0, gt=0.0, le=100.0,
+                                    doc="k_c: weight of the internal tension force")
+    repulsion_gain: float = param(1.0, ge=0.0, le=100.0, unit="1/m",
                                   doc="k_r: weight of the obstacle repulsion")
-    influence_distance_m: float = param(0.6, gt=0.0, unit="m",
-                                        doc="rho_0: obstacles farther than this exert no force")
-    min_bubble_m: float = param(0.02, gt=0.0, unit="m",
-                                doc="r_min: a smaller bubble means the band is blocked")
-    max_bubble_m: float = param(0.6, gt=0.0, unit="m",
-                                doc="r_max: bubbles are capped at this radius")
+    influence_distance_m: float = param(0.6, gt=0.0, le=10.0, unit="m",
+                                        doc="rho_0: obstacles farther than this exert no force "
+                                            "(<= 10 m, a third of a hall)")
+    min_bubble_m: float = param(0.02, gt=0.0, le=1.0, unit="m",
+                                doc="r_min: a smaller bubble means the band is blocked "
+                                    "(<= 1 m: wider than the base)")
+    max_bubble_m: float = param(0.6, gt=0.0, le=10.0, unit="m",
+                                doc="r_max: bubbles are capped at this radius (<= 10 m)")
     overlap: float = param(0.7, gt=0.0, lt=1.0,
                            doc="o: neighbours keep |b_i - b_i+1| <= o (r_i + r_i+1)")
     iterations: int = param(8, ge=1, le=1000, doc="force iterations per update")
     step_fraction: float = param(0.3, gt=0.0, lt=1.0,
                                  doc="s: a bubble moves at most s times its radius per iteration")
-    max_speed_m_s: float = param(0.5, gt=0.0, unit="m/s", doc="v_max")
-    max_accel_m_s2: float = param(0.5, gt=0.0, unit="m/s^2",
-                                  doc="a_max of the braking profile to the goal")
-    goal_tolerance_m: float = param(0.02, gt=0.0, unit="m", doc="arrived within this distance")
-    slowdown_clearance_m: float = param(0.3, gt=0.0, unit="m",
-                                        doc="rho_slow: below it the speed scales down linearly")
-    gradient_step_m: float = param(0.02, gt=0.0, unit="m",
-                                   doc="h: central-difference step of the clearance gradient")
+    max_speed_m_s: float = param(0.5, gt=0.0, le=3.0, unit="m/s",
+                                 doc="v_max (<= 3 m/s: beyond AMR speeds near people)")
+    max_accel_m_s2: float = param(0.5, gt=0.0, le=10.0, unit="m/s^2",
+                                  doc="a_max of the braking profile to the goal (<= 10: ~1 g)")
+    goal_tolerance_m: float = param(0.02, gt=0.0, le=1.0, unit="m",
+                                    doc="arrived within this distance (<= 1 m: a base length)")
+    slowdown_clearance_m: float = param(0.3, gt=0.0, le=10.0, unit="m",
+                                        doc="rho_slow: below it the speed scales down linearly "
+                                            "(<= 10 m)")
+    gradient_step_m: float = param(0.02, gt=0.0, le=1.0, unit="m",
+                                   doc="h: central-difference step of the clearance gradient "
+                                       "(<= 1 m, the coarsest costmap cell)")
 
     def validate(self) -> None:
         if self.max_bubble_m <= self.min_bubble_m:

@@ -31,7 +31,8 @@ PLANNERS = ("rrtconnect", "rrtstar", "prm")
 class OmplConfig(StrictConfig):
     planner: str = param("rrtconnect", choices=PLANNERS, doc="OMPL geometric planner")
     time_limit_s: float = param(1.0, gt=0.0, le=60.0, unit="s", doc="planning time budget")
-    seed: int = param(1, ge=1, doc="OMPL's random seed, so a plan is reproducible")
+    seed: int = param(1, ge=1, lt=2**63,
+                      doc="OMPL's random seed, so a plan is reproducible (0: OMPL ignores it)")
     simplify: bool = param(True, doc="shorten the path with OMPL's simplifier")
     clearance_m: float = param(0.15, ge=0.0, le=2.0, unit="m",
                                doc="least clearance of a valid state away from the ends")

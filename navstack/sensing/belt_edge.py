@@ -122,18 +122,21 @@ def image_line_to_world(line: ImageLine, camera: CameraModel,
 @dataclass(frozen=True)
 class EdgeDetectorConfig(StrictConfig):
     blur_sigma_px: float = param(1.0, ge=0.0, le=10.0, unit="px", doc="Gaussian pre-blur")
-    canny_low: float = param(40.0, gt=0.0, doc="Canny hysteresis low threshold (L2 Sobel)")
-    canny_high: float = param(100.0, gt=0.0, doc="Canny hysteresis high threshold")
+    # the largest L2 Sobel gradient of an 8-bit image is 4 * 255 * sqrt(2) ~ 1443
+    canny_low: float = param(40.0, gt=0.0, le=1500.0,
+                             doc="Canny hysteresis low threshold (L2 Sobel)")
+    canny_high: float = param(100.0, gt=0.0, le=1500.0, doc="Canny hysteresis high threshold")
     hough_rho_px: float = param(1.0, gt=0.0, le=5.0, unit="px")
     hough_theta_deg: float = param(1.0, gt=0.0, le=10.0, unit="deg")
     min_votes_fraction: float = param(0.4, gt=0.0, le=2.0,
                                       doc="Hough threshold as a fraction of the image side")
     merge_angle_deg: float = param(8.0, ge=0.0, le=90.0, unit="deg")
-    merge_offset_px: float = param(4.0, ge=0.0, unit="px")
-    refine_band_px: float = param(3.0, ge=0.0, unit="px",
+    merge_offset_px: float = param(4.0, ge=0.0, le=100.0, unit="px")  # > the 64 px image
+    refine_band_px: float = param(3.0, ge=0.0, le=100.0, unit="px",  # > the 64 px image
                                   doc="half-width of the band of the sub-pixel fit; 0: no fit")
     refine_iterations: int = param(2, ge=0, le=10)
-    max_lines: int = param(4, ge=1, doc="at most this many lines per image, strongest first")
+    max_lines: int = param(4, ge=1, le=100,  # a 0.2 m view holds a few belt edges, not 100
+                           doc="at most this many lines per image, strongest first")
 
     def validate(self) -> None:
         if self.canny_low > self.canny_high:
@@ -345,10 +348,12 @@ def detect_edge_lines(pixels: np.ndarray, expected_angle_img_rad: float, toleran
 class BeltEdgeConfig(StrictConfig):
     map_sigma_m: float = param(0.05, gt=0.0, le=10.0, unit="m",
                                doc="initial (static map) uncertainty of each edge's offset")
-    line_sigma_px: float = param(0.5, gt=0.0, unit="px",
+    line_sigma_px: float = param(0.5, gt=0.0, le=10.0, unit="px",  # 10 px ~ 3 cm on the floor
                                  doc="noise of a detected line's offset in the image")
-    gate_sigmas: float = param(3.0, gt=0.0, doc="innovation gate in standard deviations")
-    min_gate_m: float = param(0.02, ge=0.0, unit="m", doc="the gate is never narrower")
+    gate_sigmas: float = param(3.0, gt=0.0, le=20.0,  # a 20-sigma gate accepts anything
+                               doc="innovation gate in standard deviations")
+    min_gate_m: float = param(0.02, ge=0.0, le=1.0, unit="m",  # 5 camera views (0.2 m) wide
+                              doc="the gate is never narrower")
     angle_tolerance_deg: float = param(10.0, gt=0.0, le=90.0, unit="deg",
                                        doc="orientation gate around the expected belt angle")
 

@@ -47,11 +47,12 @@ class BeltPerceptionConfig(StrictConfig):
     optic_flow: OpticFlowConfig = OpticFlowConfig()
     camera_image_px: int = param(64, ge=8, le=1024, unit="px")
     camera_field_of_view_m: float = param(0.2, gt=0.0, le=2.0, unit="m")
-    camera_mounts_r: tuple[tuple[float, float], ...] = param(
-        CORNER_MOUNTS_R, unit="m", doc="camera positions in R, as calibrated on the robot")
-    pose_sigma_m: float = param(0.0, ge=0.0, unit="m",
+    camera_mounts_r: tuple[tuple[float, float], ...] = param(  # on a <= 3 m base
+        CORNER_MOUNTS_R, unit="m", ge=-1.5, le=1.5,
+        doc="camera positions in R, as calibrated on the robot")
+    pose_sigma_m: float = param(0.0, ge=0.0, le=1.0, unit="m",  # 5 camera views: edges unusable
                                 doc="1-sigma of the pose estimate used for edge updates")
-    pose_sigma_rad: float = param(0.0, ge=0.0, unit="rad")
+    pose_sigma_rad: float = param(0.0, ge=0.0, le=0.5, unit="rad")  # ~30 deg, 3x the angle gate
 
     @property
     def camera(self) -> CameraModel:

@@ -53,26 +53,29 @@ from navstack.sensing.messages import BeltSpeedMessage
 
 @dataclass(frozen=True)
 class BeltSpeedEstimatorConfig(StrictConfig):
-    meas_noise_m_s: float = param(0.0017, gt=0.0, unit="m/s",
+    meas_noise_m_s: float = param(0.0017, gt=0.0, le=0.1, unit="m/s",  # > the 0.08 m/s belt
                                   doc="1-sigma noise of one encoder sample (with quantisation)")
-    jerk_psd_m2_s5: float = param(1e-4, gt=0.0, unit="m^2/s^5",
+    jerk_psd_m2_s5: float = param(1e-4, gt=0.0, le=1.0, unit="m^2/s^5",  # 1e4x: no filtering
                                   doc="white-jerk spectral density q_j of the filter")
-    change_gate_sigma: float = param(3.0, gt=0.0, doc="innovation gate of the change detector")
+    change_gate_sigma: float = param(3.0, gt=0.0, le=20.0,  # a 20-sigma gate never fires
+                                     doc="innovation gate of the change detector")
     change_count: int = param(2, ge=1, le=100,
                               doc="consecutive same-sign gate violations that mean a change")
-    max_accel_m_s2: float = param(0.5, gt=0.0, unit="m/s^2",
+    max_accel_m_s2: float = param(0.5, gt=0.0, le=10.0, unit="m/s^2",  # ~1 g: no belt does
                                   doc="largest belt acceleration (bounds the state)")
-    accel_sigma_m_s2: float = param(0.15, gt=0.0, unit="m/s^2",
+    accel_sigma_m_s2: float = param(0.15, gt=0.0, le=10.0, unit="m/s^2",  # ~1 g
                                     doc="1-sigma of an unknown acceleration (restart, change)")
-    max_extrapolation_s: float = param(0.1, ge=0.0, unit="s",
+    max_extrapolation_s: float = param(0.1, ge=0.0, le=10.0, unit="s",  # 300 samples at 30 Hz
                                        doc="horizon over which the acceleration is extrapolated")
-    hold_psd_m2_s3: float = param(1e-4, ge=0.0, unit="m^2/s^3",
+    hold_psd_m2_s3: float = param(1e-4, ge=0.0, le=1.0, unit="m^2/s^3",  # 1e4x: no memory
                                   doc="speed random walk q_hold beyond the extrapolation horizon")
-    stale_after_s: float = param(0.2, gt=0.0, unit="s",
+    stale_after_s: float = param(0.2, gt=0.0, le=10.0, unit="s",  # 300 samples at 30 Hz
                                  doc="newest sample older than this: not fresh; longer gap: reset")
-    running_on_m_s: float = param(0.010, gt=0.0, unit="m/s", doc="|v| above this: running")
-    running_off_m_s: float = param(0.007, gt=0.0, unit="m/s", doc="|v| below this: stopped")
-    prior_sigma_m_s: float = param(0.2, gt=0.0, unit="m/s",
+    # the belt runs below 0.2 m/s: a higher threshold never sees it run
+    running_on_m_s: float = param(0.010, gt=0.0, le=0.2, unit="m/s", doc="|v| above this: running")
+    running_off_m_s: float = param(0.007, gt=0.0, le=0.2, unit="m/s",
+                                   doc="|v| below this: stopped")
+    prior_sigma_m_s: float = param(0.2, gt=0.0, le=1.0, unit="m/s",  # 5x the belt's top speed
                                    doc="1-sigma uncertainty before any sample (belt < 200 mm/s)")
 
     def validate(self) -> None:

@@ -156,8 +156,8 @@ class LaserConfig(StrictConfig):
                                  doc="1-sigma Gaussian range noise")
     dropout_probability: float = param(0.005, ge=0.0, lt=1.0,
                                        doc="chance that a beam returns nothing (NaN)")
-    mounts: tuple[tuple[float, float, float], ...] = param(
-        S300_MOUNTS_R, doc="scanner poses in R: (x m, y m, yaw rad) each")
+    mounts: tuple[tuple[float, float, float], ...] = param(  # validate: |yaw| <= pi as well
+        S300_MOUNTS_R, ge=-10.0, le=10.0, doc="scanner poses in R: (x m, y m, yaw rad) each")
 
     def validate(self) -> None:
         if not self.mounts:

@@ -58,7 +58,7 @@ class OpticFlowConfig(StrictConfig):
     enabled: bool = param(True, doc="measure the surface motion under each camera (a second, "
                           "local measure: Algorithm 1 uses the encoder's speed, not the flow)")
     window: bool = param(True, doc="Hann window before the DFT")
-    moving_threshold_m_s: float = param(0.03, ge=0.0, unit="m/s",
+    moving_threshold_m_s: float = param(0.03, ge=0.0, le=0.2, unit="m/s",  # belt < 0.2 m/s
                                         doc="surface speed above which the floor moves")
     min_response: float = param(0.3, ge=0.0, le=1.0,
                                 doc="below this the shift is not trusted")

@@ -89,7 +89,7 @@ def test_real_configs_check_their_ranges():
         CompensationConfig(lookahead_s=2.0)
     with pytest.raises(ConfigError, match=r"^contact_patch_length_m: .*<= 0.2 in m"):
         CompensationConfig(contact_patch_length_m=0.3)
-    with pytest.raises(ConfigError, match=r"^wheel_radius_m: .*> 0 in m"):
+    with pytest.raises(ConfigError, match=r"^wheel_radius_m: .*> 0 <= 0.5 in m, got -0.08"):
         SwerveGeometry(wheel_radius_m=-0.08)
     with pytest.raises(ConfigError, match="4 wheels"):
         SwerveGeometry(wheel_positions_m=((0.3, 0.2), (0.3, -0.2), (-0.3, 0.0)))
