@@ -22,6 +22,7 @@ from hrc.experiments.closed_loop import LOCALIZATIONS, MAX_SEED, SimulationConfi
 from hrc.experiments.floor_model import SENSING_MODES
 from hrc.io import PLOT_FORMATS, ensure_output_dir, ensure_output_file
 from navstack.config import load_toml, to_toml
+from navstack.errors import ConfigError
 from navstack.surface import STOP_RAMP_S
 
 if TYPE_CHECKING:
@@ -328,7 +329,10 @@ def _run_predict_evaluate(args: argparse.Namespace) -> dict[str, Any]:
     from hrc.experiments.prediction import resolve_predictors, run_predict_evaluate
     from humans.evaluation import EvaluationConfig
 
-    config = replace(EvaluationConfig(), horizons_s=args.horizons)
+    try:
+        config = replace(EvaluationConfig(), horizons_s=args.horizons)
+    except ConfigError as err:
+        raise UserError(f"--horizons: {err}") from None
     metrics = run_predict_evaluate(resolve_predictors(args.predictor), config, args.seed,
                                    args.data, args.layout, args.out, sys.stderr)
     _plots().plot_prediction(metrics, args.out / "fig_prediction.png")

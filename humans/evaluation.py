@@ -67,6 +67,9 @@ class EvaluationConfig(StrictConfig):
                             f"is the test part), got {shares:g}")
         if not self.horizons_s:
             raise ConfigError("horizons_s: expected at least one horizon")
+        if len(set(self.horizons_s)) < len(self.horizons_s):
+            raise ConfigError(f"horizons_s: expected distinct horizons, got "
+                              f"{', '.join(f'{h:g}' for h in self.horizons_s)}")
         for h in self.horizons_s:
             if abs(h / self.step_s - round(h / self.step_s)) > 1e-6:
                 raise ConfigError(f"horizons_s: {h:g} s is not a whole number of "

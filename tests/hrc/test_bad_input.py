@@ -74,6 +74,7 @@ CASES = [
     ("predict evaluate --horizons 1,1,1", "distinct"),
     ("predict evaluate --horizons 0", "> 0"),
     ("predict evaluate --horizons 11", "<= 10"),
+    ("predict evaluate --horizons 1.25", "--horizons: horizons_s: 1.25 s is not a whole number"),
     ("predict evaluate --horizons ,", "like 1,2,3,5"),
     ("predict evaluate --predictor nope", "--predictor"),
     # files that are missing or malformed
@@ -81,6 +82,11 @@ CASES = [
     ("config show --config adir", "got a directory"),
     ("config show --config unknown_key.toml", "unknown key 'no_such_key'"),
     ("factory --factory-config missing.toml", "file not found"),
+    ("experiment hold --config rate_70.toml", "whole divisor of the world's step rate"),
+    ("config show --config rate_70.toml", "nearest valid: 100 Hz"),
+    ("experiment crossing --config heavy.toml", "world.robot_mass_kg"),
+    ("factory --factory-config inverted_stops.toml", "stop_min_s: expected <= stop_max_s"),
+    ("factory sweep --factory-config inverted_stops.toml", "inverted_stops.toml"),
     ("humans playback --data missing_walks", "missing_walks"),
     ("experiment localization --layout missing.toml", "file not found"),
 ]

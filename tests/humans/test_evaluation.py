@@ -79,6 +79,11 @@ def test_a_small_split_gives_every_part_a_walk(n, sizes):
     assert [len(parts[p]) for p in ("train", "validation", "test")] == sizes
 
 
+def test_repeated_horizons_are_refused():
+    with pytest.raises(ConfigError, match="horizons_s: expected distinct horizons, got 1, 2, 1"):
+        EvaluationConfig(horizons_s=(1.0, 2.0, 1.0))
+
+
 @pytest.mark.parametrize("n", [0, 1, 2])
 def test_fewer_than_three_walks_cannot_be_split(n):
     walks = [Trajectory(f"w{k}", [0.0, 1.0], [[0.0, 0.0], [1.0, 0.0]]) for k in range(n)]
