@@ -385,7 +385,9 @@ def _add_factory(commands: Any) -> None:
         description=FACTORY_DESCRIPTION + " Writes iterations.csv (one row per iteration, as "
                     "each ends), factory.json, factory.npz and the figures "
                     "fig8a_trajectory.png, fig8b_velocity.png and fig9_goal_b.png to --out; a "
-                    "finished run with the same settings and code is loaded, not recomputed. "
+                    "finished run with the same settings and code is loaded, not recomputed, "
+                    "and an interrupted one goes on after its last finished iteration (from "
+                    "checkpoint.pkl). "
                     "`hrc factory sweep` runs it over many seeds.")
     _add_seed(factory, "the belt, the sensors and the worker")
     factory.add_argument("--belt-stop", type=_stop, action="append", default=[],
@@ -640,16 +642,15 @@ def _render_metrics(metrics: dict[str, Any]) -> str:
 def prepare_outputs(args: argparse.Namespace) -> None:
     """Create or check every output location of the command before any work is done: the
     --out folder with the files the command writes there, and the --plot file."""
-    try:
-        if getattr(args, "out", None) is not None:
-            ensure_output_dir(args.out, getattr(args, "outputs", ()))
-    except UserError as err:
-        raise UserError(f"--out: {err}") from None
-    try:
-        if getattr(args, "plot", None) is not None:
-            ensure_output_file(args.plot, PLOT_FORMATS)
-    except UserError as err:
-        raise UserError(f"--plot: {err}") from None
+    checks = (("out", lambda path: ensure_output_dir(path, getattr(args, "outputs", ()))),
+              ("plot", lambda path: ensure_output_file(path, PLOT_FORMATS)))
+    for option, check in checks:
+        if getattr(args, option, None) is None:
+            continue
+        try:
+            check(getattr(args, option))
+        except UserError as err:
+            raise UserError(f"--{option}: {err}") from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -37,6 +37,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
 
 def _umask() -> int:
+    """The process's umask (it can only be read by setting it, so it is set back at once)."""
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
