@@ -62,6 +62,7 @@ from numpy.typing import ArrayLike, NDArray
 from humans.prediction.base import Prediction
 from humans.trajectory import FloatArray
 from navstack.config import StrictConfig, param
+from navstack.planning.grid import GridFrame
 
 BoolArray = NDArray[np.bool_]
 
@@ -126,6 +127,12 @@ class TimedOccupancy:
     @property
     def shape(self) -> tuple[int, int]:
         return self.occupied.shape[1], self.occupied.shape[2]
+
+    @property
+    def grid(self) -> GridFrame:
+        """The cells' frame in W: the same type as the costmap's, so a planner can check
+        that the two lie on the same cells."""
+        return GridFrame(self.origin_m, self.resolution_m, self.shape)
 
     @property
     def n_steps(self) -> int:

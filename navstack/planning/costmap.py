@@ -40,6 +40,7 @@ from scipy import ndimage
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
 from navstack.geometry import FloatArray
+from navstack.planning.grid import GridFrame
 
 LETHAL = 1.0
 
@@ -126,6 +127,12 @@ class Costmap:
     def frame(self) -> tuple[float, float, float]:
         """(x0, y0, s): the grid's origin and cell size in m, as the kernels take them."""
         return float(self.origin_m[0]), float(self.origin_m[1]), self.config.resolution_m
+
+    @property
+    def grid(self) -> GridFrame:
+        """The cells' frame in W (shared with the time-indexed occupancy)."""
+        return GridFrame((float(self.origin_m[0]), float(self.origin_m[1])),
+                         self.config.resolution_m, self.shape)
 
     def cell_of(self, point_m: ArrayLike) -> tuple[int, int]:
         j, i = np.floor((np.asarray(point_m, float) - self.origin_m) / self.config.resolution_m)

@@ -243,3 +243,11 @@ def test_bad_predictions_and_occupancies_raise_naming_the_field():
         occupancy.is_free((SHAPE[0], 0), 0.1)
     with pytest.raises(ValueError, match="cell"):
         occupancy.free_intervals((-1, 0))
+
+
+def test_the_occupancy_lies_on_the_grid_frame_the_costmap_uses():
+    from navstack.planning.costmap import Costmap, CostmapConfig
+
+    occupancy = TimedOccupancy(np.array([0.0, 1.0]), (-2.0, 1.0), 0.1,
+                               np.zeros((1, 40, 60), dtype=bool))
+    assert occupancy.grid == Costmap((-2.0, 1.0), (40, 60), CostmapConfig(resolution_m=0.1)).grid
