@@ -41,6 +41,7 @@ from hrc.experiments.sensing import line_updates_per_transition
 from hrc.experiments.statistics import mean_sd
 from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz, fingerprint
 from hrc.layout import Layout, default_layout_path, load_layout
+from hrc.scenarios.base import run_episode
 from hrc.world.worker import ScriptedWorker, WorkerConfig
 from navstack.config import StrictConfig, param
 from navstack.errors import ConfigError
@@ -222,18 +223,25 @@ HOLD_MODES = (None, "ride", "stand")      # Executive.hold_mode, logged as its i
 
 
 class FactoryRun:
-    """One factory evaluation: the closed loop with the executive as its commander."""
+    """One factory evaluation, the scenario ``factory`` (:mod:`hrc.scenarios`): the closed
+    loop with the executive as its policy. The episode is built from ``spec.seed``."""
 
     def __init__(self, spec: FactorySpec, config: SimulationConfig,
                  factory: FactoryConfig) -> None:
         if spec.resolved_localization != "ekf":
             raise ConfigError("factory: localization: expected 'ekf' (the executive needs the "
                               "EKF's belt position and its laser returns)")
-        self.spec, self.factory = spec, factory
+        self.spec, self.config, self.factory = spec, config, factory
+        self.initialize_episode(np.random.default_rng([spec.seed, 1]))
+
+    def initialize_episode(self, rng: np.random.Generator) -> None:
+        """The belt schedule and the worker from ``rng``; the loop's sensors from the spec's
+        seed (as every experiment's)."""
+        spec, config, factory = self.spec, self.config, self.factory
         base = load_layout(spec.layout_path or default_layout_path())
         period = base.cars.spacing_m / factory.belt_speed_m_s
         self.horizon_s = (spec.iterations + 1) * period + 120.0
-        schedule_rng, worker_rng = np.random.default_rng([spec.seed, 1]).spawn(2)
+        schedule_rng, worker_rng = rng.spawn(2)
         self.layout = base.with_speed(factory_schedule(factory, spec, self.horizon_s,
                                                        schedule_rng))
         self.worker = ScriptedWorker(factory.worker, self._station_car_pose, worker_rng) \
@@ -281,10 +289,11 @@ class FactoryRun:
 
     # ------------------------------------------------------------------ per control cycle
 
-    def _commander(self, t_s: float, estimate: Pose2D) -> Twist2D:
-        world = self.loop.world
+    def before_step(self, t_s: float) -> None:
+        """The worker walks and the safety checks run, against the truth (the world does not
+        move within the cycle)."""
         true_p_b = self.layout.belt.speed.distance_at(t_s)
-        pose = world.pose_w                 # the world does not move within the cycle
+        pose = self.loop.world.pose_w
         footprint = pose.transform_xy(self._footprint_xy_r)         # world.footprint_w()
         if self.worker is not None:
             floor = self.loop.surface.velocities_at([self.worker.xy_w], t_s)[0]
@@ -293,11 +302,15 @@ class FactoryRun:
         if t_s + 1e-9 >= self._next_check_s:
             self._next_check_s += 1.0 / self.factory.check_rate_hz
             self._check_safety(t_s, pose, footprint, true_p_b)
-        twist_r = self.executive.step(self._observation(t_s, estimate))
-        self._record(t_s, estimate, twist_r, true_p_b, pose, footprint)
-        return twist_r
+        self._truth = (true_p_b, pose, footprint)
 
-    def _observation(self, t_s: float, estimate: Pose2D) -> Observation:
+    def act(self, observation: Observation) -> Twist2D:
+        return self.executive.step(observation)
+
+    def after_step(self, t_s: float, estimate_w: Pose2D, twist_r: Twist2D) -> None:
+        self._record(t_s, estimate_w, twist_r, *self._truth)
+
+    def observe(self, t_s: float, estimate: Pose2D) -> Observation:
         ekf = self.ekf_localizer.ekf
         surface = self.loop.controller.surface
         speed, _ = self.loop.floor.belt_speed(t_s)
@@ -372,7 +385,7 @@ class FactoryRun:
 
     # ------------------------------------------------------------------ driving it
 
-    def _done(self) -> bool:
+    def done(self) -> bool:
         iterations = self.executive.iterations
         return len(iterations) >= self.spec.iterations and iterations[-1].outcome != "running" \
             and self.executive.phase == "wait"
@@ -385,22 +398,24 @@ class FactoryRun:
         time) is reached; ``on_iteration(run)`` is called each time one ends. It is called
         between a control cycle and the world's step, so a copy of the run taken there (a
         checkpoint) goes on, when run again, exactly as the run would have."""
-        def stop() -> bool:
+        def report() -> None:
             finished = self.finished_iterations()
             if on_iteration is not None and finished > self._reported:
                 self._reported = finished
                 on_iteration(self)
-            return self._done()
 
         self._wall_started = time.perf_counter()
         try:
-            if not self._done():
-                self.loop.run(self.horizon_s - self.loop.world.t_s, self._commander, stop)
+            run_episode(self, report)
         finally:
             self._wall_spent_s, self._wall_started = self.wall_elapsed_s(), None
-        if not self._done():
-            self.executive.end_run(self.loop.world.t_s, f"the run's horizon of "
-                                   f"{self.horizon_s:.0f} s was reached")
+
+    def end_episode(self, t_s: float, reason: str) -> None:
+        self.executive.end_run(t_s, reason)
+
+    def metrics(self) -> dict:
+        """The run's figures (:func:`factory_metrics`)."""
+        return factory_metrics(self, self.arrays(), iteration_rows(self), self.wall_elapsed_s())
 
     def arrays(self) -> dict[str, np.ndarray]:
         log = {name: np.asarray(values) for name, values in vars(self.log).items()}

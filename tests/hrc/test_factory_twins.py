@@ -44,7 +44,7 @@ def test_the_observations_floor_velocity_and_belt_contact_are_the_array_versions
             x, y = across[0] + rng.uniform(0.0, 1.0) * (across[1] - across[0]) + \
                 rng.normal(0.0, 0.3, 2)
             estimate = Pose2D(float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
-            obs = run._observation(t_s, estimate)
+            obs = run.observe(t_s, estimate)
             floor = surface.velocity_at(estimate.position[None], t_s)[0]
             footprint = estimate.transform(run.loop.config.geometry.footprint_r)
             assert obs.floor_velocity_w == (float(floor[0]), float(floor[1]))
