@@ -412,7 +412,7 @@ def _segment_polygon_distance(segment: FloatArray, poly: FloatArray) -> float:
 # --------------------------------------------------------------------------- file schema
 
 
-def _required(*, unit: str = "", ge: float | None = None, gt: float | None = None,
+def required(*, unit: str = "", ge: float | None = None, gt: float | None = None,
               le: float | None = None, doc: str = "") -> Any:
     """A config field without default: the key must be in the file."""
     return dataclasses.field(metadata={"unit": unit, "ge": ge, "gt": gt, "le": le, "lt": None,
@@ -421,27 +421,27 @@ def _required(*, unit: str = "", ge: float | None = None, gt: float | None = Non
 
 @dataclass(frozen=True, kw_only=True)
 class _Root(StrictConfig):
-    name: str = _required(doc="name of the layout")
-    wall_thickness_m: float = _required(unit="m", ge=0.0, le=5.0,
+    name: str = required(doc="name of the layout")
+    wall_thickness_m: float = required(unit="m", ge=0.0, le=5.0,
                                         doc="thickness of every wall")
 
 
 @dataclass(frozen=True, kw_only=True)
 class _Pose(StrictConfig):
-    x_m: float = _required(unit="m", ge=-_COORD, le=_COORD)
-    y_m: float = _required(unit="m", ge=-_COORD, le=_COORD)
-    yaw_deg: float = _required(unit="deg", ge=-360.0, le=360.0)
+    x_m: float = required(unit="m", ge=-_COORD, le=_COORD)
+    y_m: float = required(unit="m", ge=-_COORD, le=_COORD)
+    yaw_deg: float = required(unit="deg", ge=-360.0, le=360.0)
 
 
 @dataclass(frozen=True, kw_only=True)
 class _Belt(StrictConfig):
-    x_m: float = _required(unit="m", ge=-_COORD, le=_COORD, doc="origin of B (on alpha_b)")
-    y_m: float = _required(unit="m", ge=-_COORD, le=_COORD, doc="origin of B (on alpha_b)")
-    yaw_deg: float = _required(unit="deg", ge=-360.0, le=360.0, doc="direction of travel")
-    width_m: float = _required(unit="m", gt=0.0, le=50.0, doc="alpha_b to beta_b")
-    start_m: float = _required(unit="m", ge=-10 * _COORD, le=10 * _COORD, doc="extent, x_B")
-    end_m: float = _required(unit="m", ge=-10 * _COORD, le=10 * _COORD, doc="extent, x_B")
-    speed_m_s: float = _required(unit="m/s", ge=-1.0, le=1.0, doc="initial signed speed")
+    x_m: float = required(unit="m", ge=-_COORD, le=_COORD, doc="origin of B (on alpha_b)")
+    y_m: float = required(unit="m", ge=-_COORD, le=_COORD, doc="origin of B (on alpha_b)")
+    yaw_deg: float = required(unit="deg", ge=-360.0, le=360.0, doc="direction of travel")
+    width_m: float = required(unit="m", gt=0.0, le=50.0, doc="alpha_b to beta_b")
+    start_m: float = required(unit="m", ge=-10 * _COORD, le=10 * _COORD, doc="extent, x_B")
+    end_m: float = required(unit="m", ge=-10 * _COORD, le=10 * _COORD, doc="extent, x_B")
+    speed_m_s: float = required(unit="m/s", ge=-1.0, le=1.0, doc="initial signed speed")
     name: str = param("belt")
 
     def validate(self) -> None:
@@ -452,21 +452,21 @@ class _Belt(StrictConfig):
 
 @dataclass(frozen=True, kw_only=True)
 class _SpeedChange(StrictConfig):
-    t_s: float = _required(unit="s", ge=0.0, le=86400.0,
+    t_s: float = required(unit="s", ge=0.0, le=86400.0,
                            doc="time the change starts (within a day: every run's horizon)")
-    speed_m_s: float = _required(unit="m/s", ge=-1.0, le=1.0, doc="signed speed after it")
+    speed_m_s: float = required(unit="m/s", ge=-1.0, le=1.0, doc="signed speed after it")
     ramp_s: float = param(0.0, unit="s", ge=0.0, le=600.0,
                           doc="duration of the linear ramp (a belt ramps in seconds, <= 10 min)")
 
 
 @dataclass(frozen=True, kw_only=True)
 class _Cars(StrictConfig):
-    length_m: float = _required(unit="m", gt=0.0, le=20.0)
-    width_m: float = _required(unit="m", gt=0.0, le=10.0)
-    spacing_m: float = _required(unit="m", gt=0.0, le=10 * _COORD, doc="d, centre to centre")
-    first_car_x_b_m: float = _required(unit="m", ge=-10 * _COORD, le=10 * _COORD,
+    length_m: float = required(unit="m", gt=0.0, le=20.0)
+    width_m: float = required(unit="m", gt=0.0, le=10.0)
+    spacing_m: float = required(unit="m", gt=0.0, le=10 * _COORD, doc="d, centre to centre")
+    first_car_x_b_m: float = required(unit="m", ge=-10 * _COORD, le=10 * _COORD,
                                        doc="s_0: car 0's x_B at p_b = 0")
-    lateral_y_b_m: float = _required(unit="m", ge=-_COORD, le=_COORD, doc="y_c, car centre")
+    lateral_y_b_m: float = required(unit="m", ge=-_COORD, le=_COORD, doc="y_c, car centre")
     yaw_deg: float = param(0.0, unit="deg", ge=-360.0, le=360.0, doc="psi_c, yaw on the belt")
 
     @property
@@ -485,7 +485,7 @@ class _Cars(StrictConfig):
 
 @dataclass(frozen=True, kw_only=True)
 class _Wall(StrictConfig):
-    points_m: tuple[tuple[float, float], ...] = _required(
+    points_m: tuple[tuple[float, float], ...] = required(
         unit="m", ge=-_COORD, le=_COORD, doc="polyline [[x, y], ...] in W")
 
     def validate(self) -> None:
@@ -500,11 +500,11 @@ class _Wall(StrictConfig):
 @dataclass(frozen=True, kw_only=True)
 class _Box(StrictConfig):
     name: str = param("")
-    x_m: float = _required(unit="m", ge=-_COORD, le=_COORD, doc="centre in W")
-    y_m: float = _required(unit="m", ge=-_COORD, le=_COORD, doc="centre in W")
+    x_m: float = required(unit="m", ge=-_COORD, le=_COORD, doc="centre in W")
+    y_m: float = required(unit="m", ge=-_COORD, le=_COORD, doc="centre in W")
     yaw_deg: float = param(0.0, unit="deg", ge=-360.0, le=360.0)
-    length_m: float = _required(unit="m", gt=0.0, le=100.0, doc="along its x")
-    width_m: float = _required(unit="m", gt=0.0, le=100.0, doc="along its y")
+    length_m: float = required(unit="m", gt=0.0, le=100.0, doc="along its x")
+    width_m: float = required(unit="m", gt=0.0, le=100.0, doc="along its y")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -514,16 +514,16 @@ class _Fixture(_Box):
 
 @dataclass(frozen=True, kw_only=True)
 class _Station(StrictConfig):
-    downstream_limit_x_b_m: float = _required(
+    downstream_limit_x_b_m: float = required(
         unit="m", ge=-10 * _COORD, le=10 * _COORD,
         doc="x_B where the next station begins: the robot never goes past it")
 
 
 @dataclass(frozen=True, kw_only=True)
 class _HumanGoal(StrictConfig):
-    name: str = _required()
-    x_m: float = _required(unit="m", ge=-_COORD, le=_COORD)
-    y_m: float = _required(unit="m", ge=-_COORD, le=_COORD)
+    name: str = required()
+    x_m: float = required(unit="m", ge=-_COORD, le=_COORD)
+    y_m: float = required(unit="m", ge=-_COORD, le=_COORD)
 
 
 _TABLES = {"belt": True, "cars": True, "start": True, "goal_a": True, "goal_b": False,
@@ -531,7 +531,7 @@ _TABLES = {"belt": True, "cars": True, "start": True, "goal_a": True, "goal_b": 
 _ARRAYS = ("walls", "columns", "fixtures", "human_goals")
 
 
-def _table(cls: type[C], table: Any, source: str, key: str, extra: tuple[str, ...] = ()) -> C:
+def table_of(cls: type[C], table: Any, source: str, key: str, extra: tuple[str, ...] = ()) -> C:
     """``from_table`` plus required keys and a hint for near-miss keys (``width_cm``)."""
     if not isinstance(table, Mapping):
         raise ConfigError(f"{source}: {key}: expected a table [{key}], got {table!r}")
@@ -552,7 +552,7 @@ def _table(cls: type[C], table: Any, source: str, key: str, extra: tuple[str, ..
     return from_table(cls, {k: v for k, v in table.items() if k not in extra}, source, prefix)
 
 
-def _array(data: Mapping[str, Any], key: str, source: str) -> list[tuple[str, Any]]:
+def array_of(data: Mapping[str, Any], key: str, source: str) -> list[tuple[str, Any]]:
     """The tables of an array of tables ``[[key]]``, each with its dotted key."""
     value = data.get(key, [])
     if not isinstance(value, list):
@@ -573,10 +573,12 @@ def _where(pose: Pose2D) -> str:
     return f"x_W = {pose.x:.3g} m, y_W = {pose.y:.3g} m, yaw {math.degrees(pose.theta):.3g} deg"
 
 
-def load_layout(path: str | Path, geometry: SwerveGeometry = ROB_AT_WORK_3) -> Layout:
+def load_layout(path: str | Path, geometry: SwerveGeometry = ROB_AT_WORK_3,
+                extra_tables: tuple[str, ...] = ()) -> Layout:
     """Load and check a layout; every error is one line naming the file and the dotted key.
 
-    ``geometry`` gives the robot footprint used to check Start, Goal-A and Goal-B.
+    ``geometry`` gives the robot footprint used to check Start, Goal-A and Goal-B;
+    ``extra_tables`` are top-level tables a richer format reads itself (they are let through).
     """
     path = Path(path)
     source = str(path)
@@ -585,14 +587,14 @@ def load_layout(path: str | Path, geometry: SwerveGeometry = ROB_AT_WORK_3) -> L
         n = len(data["belt"]) if isinstance(data.get("belt"), list) else "several"
         raise ConfigError(f"{source}: belt: a layout has exactly one belt; expected one [belt] "
                           f"table, got {n} belts")
-    root = _table(_Root, data, source, "", extra=(*_TABLES, *_ARRAYS))
+    root = table_of(_Root, data, source, "", extra=(*_TABLES, *_ARRAYS, *extra_tables))
     for key, required in _TABLES.items():
         if required and key not in data:
             raise ConfigError(f"{source}: missing table [{key}]")
 
-    belt_cfg = _table(_Belt, data["belt"], source, "belt", extra=("speed_changes",))
-    changes = [_table(_SpeedChange, t, source, k)
-               for k, t in _array(data["belt"], "speed_changes", source)]
+    belt_cfg = table_of(_Belt, data["belt"], source, "belt", extra=("speed_changes",))
+    changes = [table_of(_SpeedChange, t, source, k)
+               for k, t in array_of(data["belt"], "speed_changes", source)]
     for k, (a, b) in enumerate(itertools.pairwise(changes), start=1):
         if b.t_s < a.t_s + a.ramp_s:
             raise ConfigError(f"{source}: belt.speed_changes[{k}].t_s: expected a time >= "
@@ -603,7 +605,7 @@ def load_layout(path: str | Path, geometry: SwerveGeometry = ROB_AT_WORK_3) -> L
                                                         for c in changes)),
                 belt_cfg.start_m, belt_cfg.end_m, belt_cfg.name)
 
-    cars_cfg = _table(_Cars, data["cars"], source, "cars")
+    cars_cfg = table_of(_Cars, data["cars"], source, "cars")
     half_y = cars_cfg.extent_b_m[1]
     if not half_y <= cars_cfg.lateral_y_b_m <= belt.width_m - half_y:
         raise ConfigError(f"{source}: cars.lateral_y_b_m: expected a number between {half_y:g} "
@@ -614,21 +616,21 @@ def load_layout(path: str | Path, geometry: SwerveGeometry = ROB_AT_WORK_3) -> L
                    _rad(cars_cfg.yaw_deg), car_features_i(cars_cfg.length_m,
                                                                    cars_cfg.width_m))
 
-    walls_cfg = [(k, _table(_Wall, t, source, k)) for k, t in _array(data, "walls", source)]
+    walls_cfg = [(k, table_of(_Wall, t, source, k)) for k, t in array_of(data, "walls", source)]
     walls = tuple(Segment(tuple(a), tuple(b)) for _, w in walls_cfg
                   for a, b in itertools.pairwise(w.points_m))
     boxes: dict[str, list[tuple[str, Box]]] = {"columns": [], "fixtures": []}
     for key, cls in (("columns", _Box), ("fixtures", _Fixture)):
-        for k, t in _array(data, key, source):
-            b = _table(cls, t, source, k)
+        for k, t in array_of(data, key, source):
+            b = table_of(cls, t, source, k)
             boxes[key].append((k, Box(b.name or k, Pose2D(b.x_m, b.y_m, _rad(b.yaw_deg)),
                                       b.length_m, b.width_m,
                                       getattr(b, "kind", "column"))))
-    humans = [(k, _table(_HumanGoal, t, source, k)) for k, t in _array(data, "human_goals",
+    humans = [(k, table_of(_HumanGoal, t, source, k)) for k, t in array_of(data, "human_goals",
                                                                          source)]
-    poses = {key: _pose(_table(_Pose, data[key], source, key))
+    poses = {key: _pose(table_of(_Pose, data[key], source, key))
              for key in _TABLES if key not in ("belt", "cars", "station") and key in data}
-    station = _table(_Station, data["station"], source, "station") if "station" in data \
+    station = table_of(_Station, data["station"], source, "station") if "station" in data \
         else None
 
     layout = Layout(root.name, walls, root.wall_thickness_m,

@@ -320,7 +320,16 @@ def test_inverted_goal_sigma_search_range_is_refused():
 # --------------------------------------------------------------------------- shipped files
 
 SHIPPED = sorted(DATA.rglob("*.toml"))
-LOADERS = {"robots": lambda p: load_toml(SimulationConfig, p), "layouts": load_layout}
+def _load_layout_or_workspace(path):
+    """A layout, or a workspace (a layout with a [rail]) through its own loader."""
+    from hrc.workspace import load_workspace
+    from navstack.config import read_toml
+
+    return load_workspace(path) if "rail" in read_toml(path) else load_layout(path)
+
+
+LOADERS = {"robots": lambda p: load_toml(SimulationConfig, p),
+           "layouts": _load_layout_or_workspace}
 
 
 def test_data_ships_robot_and_layout_files():
