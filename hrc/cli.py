@@ -18,8 +18,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from hrc.errors import USER_ERRORS, UserError
-from hrc.experiments.closed_loop import LOCALIZATIONS, MAX_SEED, SimulationConfig
+from hrc.experiments.closed_loop import MAX_SEED, SimulationConfig
 from hrc.experiments.floor_model import SENSING_MODES
+from hrc.experiments.localizer import LOCALIZATIONS
 from hrc.io import PLOT_FORMATS, ensure_output_dir, ensure_output_file
 from navstack.config import load_toml, to_toml
 from navstack.errors import ConfigError

@@ -11,8 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from hrc.experiments.closed_loop import points_in_world
 from hrc.experiments.crossing import path_deviation_m
+from hrc.experiments.robots import points_in_world
 from hrc.io import atomic_write_bytes
 from navstack.robot import WHEEL_NAMES
 

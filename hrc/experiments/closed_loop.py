@@ -1,7 +1,10 @@
 """One robot, closed loop: world truth -> pose source -> tracker -> controller -> motors.
 
-The robot software runs at its control rate on the simulated clock; the world steps at its
-fixed dt in between. The pose the tracker sees is chosen by ``localization``:
+The robot is a kind (:mod:`hrc.experiments.robots`): Rob@Work 3 on its swerve wheels (the
+default) or a carriage on a rail; the loop reads its encoders and holds its controller's
+command, whichever it is. The robot software runs at its control rate on the simulated clock;
+the world steps at its fixed dt in between. The pose the tracker sees is chosen by
+``localization``:
 
 * ``truth``    - the simulator's ground truth (ideal localization);
 * ``odometry`` - wheel odometry, which cannot see the belt: the nominal architecture;
@@ -17,23 +20,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from hrc.experiments.environment import Environment, plain_hall
 from hrc.experiments.floor_model import make_floor_model
-from hrc.experiments.localizer import (
-    LOCALIZATIONS,
-    EkfLocalizer,
-    Localizer,
-    OdometryLocalizer,
-    TruthLocalizer,
-)
-from hrc.world.physics import MovingFloorWorld, WorldConfig
+from hrc.experiments.robots import FREE, Robot
+from hrc.world.physics import WorldConfig
+from hrc.world.rail import RailRobotConfig
 from hrc.world.sensors import SensorsConfig
 from navstack.config import StrictConfig, param
-from navstack.controller import ControllerConfig, SwerveController
+from navstack.controller import ControllerConfig
 from navstack.errors import ConfigError
 from navstack.features import FeatureConfig
 from navstack.geometry import FloatArray, Pose2D, Twist2D
@@ -59,6 +57,7 @@ class SimulationConfig(StrictConfig):
     features: FeatureConfig = FeatureConfig()
     ekf: EkfConfig = EkfConfig()
     tracker: TrackerConfig = TrackerConfig()
+    rail: RailRobotConfig = RailRobotConfig()
 
     def validate(self) -> None:
         # ClosedLoop controls at the first world step at or after each control time, but tells
@@ -152,57 +151,6 @@ class RunSpec:
                        ekf=replace(config.ekf, rectification=self.rectification))
 
 
-@dataclass
-class RunLog:
-    """Per-world-step record of a run; ``arrays`` adds what follows from it (wheel positions)."""
-
-    t_s: list[float] = field(default_factory=list)
-    pose: list[tuple[float, float, float]] = field(default_factory=list)
-    pose_estimate: list[tuple[float, float, float]] = field(default_factory=list)
-    wheel_force_w: list[FloatArray] = field(default_factory=list)
-    steer_rad: list[FloatArray] = field(default_factory=list)
-    drive_rate_rad_s: list[FloatArray] = field(default_factory=list)
-    drive_cmd_rad_s: list[FloatArray] = field(default_factory=list)
-
-    def record(self, world: MovingFloorWorld, estimate: Pose2D, drive_cmd: FloatArray) -> None:
-        pose = world.pose_w
-        self.t_s.append(world.t_s)
-        self.pose.append((pose.x, pose.y, pose.theta))
-        self.pose_estimate.append((estimate.x, estimate.y, estimate.theta))
-        self.wheel_force_w.append(world.wheel_forces_w)
-        self.steer_rad.append(world.actuators.steer_rad)
-        self.drive_rate_rad_s.append(world.actuators.drive_rate_rad_s)
-        self.drive_cmd_rad_s.append(drive_cmd)
-
-    def arrays(self, geometry: SwerveGeometry, surface: Surface) -> dict[str, np.ndarray]:
-        """The log as arrays, plus wheel positions in W and which wheels were on a belt."""
-        out = {name: np.asarray(values) for name, values in vars(self).items()}
-        out["wheel_xy_w"] = points_in_world(out["pose"], geometry.wheel_xy_m)
-        out["wheel_on_belt"] = surface.on_belt(out["wheel_xy_w"])
-        footprint = points_in_world(out["pose"], geometry.footprint_r)
-        out["footprint_on_belt"] = surface.on_belt(footprint).any(axis=1)
-        return out
-
-
-def points_in_world(poses: np.ndarray, points_r: np.ndarray) -> np.ndarray:
-    """Robot-frame points at each pose (N, 3) in W: shape (N, K, 2)."""
-    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-    x, y = points_r[None, :, 0], points_r[None, :, 1]
-    return np.stack((c * x - s * y + poses[:, :1], s * x + c * y + poses[:, 1:2]), axis=-1)
-
-
-def make_localizer(name: str, config: SimulationConfig, environment: Environment,
-                   initial_pose_w: Pose2D, rng: np.random.Generator) -> Localizer:
-    if name == "truth":
-        return TruthLocalizer()
-    if name == "odometry":
-        return OdometryLocalizer(config.geometry, initial_pose_w)
-    if name == "ekf":
-        return EkfLocalizer(config.geometry, environment, config.laser, config.features,
-                            config.ekf, initial_pose_w, 0.0, rng)
-    raise ValueError(f"localization: expected one of {LOCALIZATIONS}, got {name!r}")
-
-
 class ClosedLoop:
     """The robot software and the world, stepped together; a commander chooses the twist.
 
@@ -211,22 +159,22 @@ class ClosedLoop:
 
     def __init__(self, surface: Surface, initial_pose_w: Pose2D, config: SimulationConfig,
                  spec: RunSpec, initial_steer_rad: FloatArray | None = None,
-                 environment: Environment | None = None) -> None:
+                 environment: Environment | None = None, robot: Robot = FREE) -> None:
         self.config = config = spec.configure(config)
         self.surface = surface
+        self.robot = robot
         world_rng, sensor_rng, laser_rng = np.random.default_rng(spec.seed).spawn(3)
-        self.world = MovingFloorWorld(config.world, config.geometry, surface, initial_pose_w,
-                                      world_rng, initial_steer_rad)
+        self.world = robot.body(config, surface, initial_pose_w, world_rng, initial_steer_rad)
         self.floor = make_floor_model(spec.resolved_sensing, surface, config.sensors,
                                       config.perception, spec.map_error_m, sensor_rng)
-        self.localizer = make_localizer(spec.resolved_localization, config,
-                                        environment or plain_hall(surface.belts[0]),
-                                        initial_pose_w, laser_rng)
-        self.controller = SwerveController(config.geometry, config.controller, surface)
-        self.controller.reset(self.world.measure_wheels())
+        self.localizer = robot.localizer(spec.resolved_localization, config,
+                                         environment or plain_hall(surface.belts[0]),
+                                         initial_pose_w, laser_rng)
+        self.controller = robot.software(config, surface)
+        self.controller.reset(self.world.measure())
         self.control_period_s = 1.0 / config.control_rate_hz
         self.estimate = initial_pose_w
-        self.log = RunLog()
+        self.log = robot.new_log()
         self._next_control_s = 0.0
         self._estimate_t_s = 0.0
         self._commands = None
@@ -241,12 +189,12 @@ class ClosedLoop:
                 if stop is not None and stop():
                     return
             assert self._commands is not None
-            world.step(self._commands.steer_rate_rad_s, self._commands.drive_rate_rad_s)
-            self.log.record(world, self.estimate, self._commands.drive_rate_rad_s)
+            world.actuate(self._commands)
+            self.log.record(world, self.estimate, self._commands)
 
     def _control(self, t: float, commander: Commander) -> None:
         world, controller = self.world, self.controller
-        wheels = world.measure_wheels()
+        wheels = world.measure()
         # the floor model sees the last estimates, the pose carried forward to now (at 25 Hz
         # and 0.5 m/s the last pose is 2 cm behind: wider than a converged edge gate)
         velocity_w = self.localizer.velocity_w(world)
@@ -271,13 +219,15 @@ Commander = Callable[[float, Pose2D], Twist2D]   # (t s, pose estimate in W) -> 
 def simulate(reference: Reference, surface: Surface, initial_pose_w: Pose2D,
              duration_s: float, config: SimulationConfig, spec: RunSpec,
              initial_steer_rad: FloatArray | None = None,
-             environment: Environment | None = None) -> dict[str, np.ndarray]:
+             environment: Environment | None = None, robot: Robot = FREE
+             ) -> dict[str, np.ndarray]:
     """Follow ``reference`` for ``duration_s`` (at least one world step) and return the log
     as arrays."""
     dt_s = config.world.dt_s
     if not duration_s >= dt_s:
         raise ConfigError(f"duration_s: expected at least one world step of {dt_s:g} s, got "
                           f"{duration_s:g}")
-    loop = ClosedLoop(surface, initial_pose_w, config, spec, initial_steer_rad, environment)
+    loop = ClosedLoop(surface, initial_pose_w, config, spec, initial_steer_rad, environment,
+                      robot)
     loop.run(duration_s, PoseTracker(reference, config.tracker).twist_command)
     return loop.arrays()

@@ -13,7 +13,7 @@ Each logs what the metrics need; the EKF logs its state, covariance and NEES aga
 from __future__ import annotations
 
 from collections import defaultdict
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -25,9 +25,13 @@ from navstack.geometry import Pose2D, Twist2D
 from navstack.kinematics import TwistFromWheels, WheelStates
 from navstack.localization import BeltEkf, EkfConfig, normalised_errors_squared
 from navstack.odometry import RectifiedOdometry, WheelOdometry
+from navstack.rail import AxisEncoderReading, RailAxis
 from navstack.robot import SwerveGeometry
 from navstack.sensing.laser import LaserConfig
 from navstack.surface import Surface
+
+if TYPE_CHECKING:
+    from hrc.experiments.robots import RobotBody
 
 LOCALIZATIONS = ("truth", "odometry", "ekf")
 
@@ -121,11 +125,9 @@ class EkfLocalizer:
         return points
 
     def _fuse_scans(self, t_s: float, true_pose_w: Pose2D, true_p_b_m: float) -> None:
-        obstacles = self.environment.obstacle_segments_w(true_p_b_m)
         used = 0
         points_r = []
-        for scan in self.laser.scan_all(true_pose_w, t_s, obstacles,
-                                        self.environment.obstacle_circles_w()):
+        for scan in scan_sweeps(self.laser, self.environment, t_s, true_pose_w, true_p_b_m):
             mount = self.laser.mounts[scan.scanner]
             used += self.ekf.fuse_laser_scan(scan, mount, self.features)
             points_r.append(scan.returns_r(mount))
@@ -152,3 +154,49 @@ class EkfLocalizer:
 
 
 
+
+
+def scan_sweeps(laser: LaserScannerSim, environment: Environment, t_s: float,
+                true_pose_w: Pose2D, true_p_b_m: float) -> list:
+    """One sweep of every scanner from the true pose, against the environment at p_b."""
+    return laser.scan_all(true_pose_w, t_s, environment.obstacle_segments_w(true_p_b_m),
+                          environment.obstacle_circles_w())
+
+
+class AxisLocalizer:
+    """A carriage's pose from its axis encoder (on a rail there is nothing else to estimate);
+    its laser scanners sweep as the EKF's do, their returns placed with that pose."""
+
+    def __init__(self, axis: RailAxis, environment: Environment, laser: LaserConfig,
+                 rng: np.random.Generator) -> None:
+        self.axis, self.environment = axis, environment
+        self._belt = environment.static_map().belt
+        self.laser = LaserScannerSim(laser, rng)
+        self._scan_period_s = laser.period_s
+        self._next_scan_s = 0.0
+        self._pose_w = axis.pose_w(0.0)
+        self._twist_w = Twist2D()
+        self._scan_points_w: np.ndarray | None = None
+
+    def update(self, t_s: float, world: RobotBody, reading: AxisEncoderReading,
+               surface: Surface, belt_speed: tuple[float, float]) -> Pose2D:
+        self._pose_w = self.axis.pose_w(self.axis.clamp(reading.s_m))
+        self._twist_w = self.axis.twist_w(reading.speed_m_s)
+        if t_s + 1e-9 >= self._next_scan_s:
+            self._next_scan_s += self._scan_period_s
+            true_p_b = self._belt.speed.distance_at(t_s)
+            points_r = [scan.returns_r(self.laser.mounts[scan.scanner]) for scan in
+                        scan_sweeps(self.laser, self.environment, t_s, world.pose_w, true_p_b)]
+            self._scan_points_w = self._pose_w.transform(np.concatenate(points_r))
+        return self._pose_w
+
+    def velocity_w(self, world: RobotBody) -> Twist2D:
+        return self._twist_w
+
+    def take_scan_points_w(self) -> np.ndarray | None:
+        """Laser returns (N, 2) in W of the sweeps since the last call, or None."""
+        points, self._scan_points_w = self._scan_points_w, None
+        return points
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {}

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hrc.experiments.closed_loop import RunSpec, SimulationConfig, points_in_world, simulate
+from hrc.experiments.closed_loop import RunSpec, SimulationConfig, simulate
+from hrc.experiments.robots import points_in_world
 from navstack.geometry import Pose2D
 from navstack.surface import Belt, SpeedSchedule, Surface
 from navstack.tracking import WaypointPath

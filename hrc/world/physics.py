@@ -45,6 +45,7 @@ from pymunk._chipmunk_cffi import lib
 from hrc.world.actuators import ActuatorConfig, WheelActuators
 from hrc.world.tyres import TyreConfig, saturated_force
 from navstack.config import StrictConfig, param
+from navstack.controller import WheelCommands
 from navstack.errors import ConfigError
 from navstack.geometry import FloatArray, Pose2D, Twist2D
 from navstack.kinematics import WheelStates
@@ -215,6 +216,14 @@ class MovingFloorWorld:
 
     def measure_wheels(self) -> WheelStates:
         return self.actuators.measure(self.rng)
+
+    def measure(self) -> WheelStates:
+        """The encoders' reading (the robot-body seam of :mod:`hrc.experiments.robots`)."""
+        return self.actuators.measure(self.rng)
+
+    def actuate(self, commands: WheelCommands) -> None:
+        """Advance by dt with the controller's wheel commands held."""
+        self.step(commands.steer_rate_rad_s, commands.drive_rate_rad_s)
 
     def step(self, steer_rate_cmd_rad_s: FloatArray, drive_rate_cmd_rad_s: FloatArray) -> None:
         """Advance by dt with the motor commands held; update the mean wheel forces."""

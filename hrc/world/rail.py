@@ -63,7 +63,7 @@ from hrc.world.physics import (
 )
 from navstack.config import StrictConfig, param
 from navstack.geometry import FloatArray, Pose2D, Twist2D
-from navstack.rail import AxisEncoderReading, RailAxis
+from navstack.rail import AxisEncoderReading, RailAxis, RailCommand, RailControllerConfig
 from navstack.robot import ROB_AT_WORK_3, SwerveGeometry
 
 _FREE_WORLD = WorldConfig()          # the free robot's world: the rail's defaults follow it
@@ -93,6 +93,16 @@ class AxisEncoderConfig(StrictConfig):
     speed_noise_m_s: float = param(0.005 * ROB_AT_WORK_3.wheel_radius_m, ge=0.0, le=0.08,
                                    unit="m/s",  # the belt's speed
                                    doc="sigma_v: 1-sigma speed noise, as the drive encoders'")
+
+
+@dataclass(frozen=True)
+class RailRobotConfig(StrictConfig):
+    """What the linear-axis robot has instead of wheels (a SimulationConfig section); its
+    world steps, mass and footprint are the free robot's."""
+
+    motor: CarriageMotorConfig = CarriageMotorConfig()
+    encoder: AxisEncoderConfig = AxisEncoderConfig()
+    controller: RailControllerConfig = RailControllerConfig()
 
 
 @dataclass(frozen=True)
@@ -180,6 +190,14 @@ class RailCarriageWorld:
         noise = self.rng.standard_normal(2)
         s = quantise(self.s_m + c.position_noise_m * float(noise[0]), c.quantum_m)
         return AxisEncoderReading(s, self.speed_m_s + c.speed_noise_m_s * float(noise[1]))
+
+    def measure(self) -> AxisEncoderReading:
+        """The robot-body seam of :mod:`hrc.experiments.robots`: the axis encoder."""
+        return self.measure_axis()
+
+    def actuate(self, command: RailCommand) -> None:
+        """Advance by dt with the controller's speed command held."""
+        self.step(command.speed_m_s)
 
     def step(self, speed_cmd_m_s: float, disturbance_force_w: tuple[float, float] = (0.0, 0.0),
              disturbance_torque_n_m: float = 0.0) -> None:
