@@ -251,3 +251,73 @@ def test_the_occupancy_lies_on_the_grid_frame_the_costmap_uses():
     occupancy = TimedOccupancy(np.array([0.0, 1.0]), (-2.0, 1.0), 0.1,
                                np.zeros((1, 40, 60), dtype=bool))
     assert occupancy.grid == Costmap((-2.0, 1.0), (40, 60), CostmapConfig(resolution_m=0.1)).grid
+
+
+# --------------------------------------------------------------------------- the SIPP seam
+
+def test_the_occupancy_is_the_safe_intervals_a_timed_planner_consumes():
+    from navstack.planning.timed import SafeIntervals, SteppedOccupancy
+
+    occupancy = _build(_standing(NOT_ON_A_CELL_M))
+    intervals: SafeIntervals = occupancy                  # and structurally, for a type checker
+    assert isinstance(intervals, SafeIntervals)
+    assert isinstance(occupancy, SteppedOccupancy)
+
+
+class _CellByCell:
+    """The occupancy seen through the SafeIntervals protocol only."""
+
+    def __init__(self, occupancy: TimedOccupancy) -> None:
+        self.grid, self._occupancy = occupancy.grid, occupancy
+
+    def free_intervals(self, cell):
+        return self._occupancy.free_intervals(cell)
+
+    def is_free(self, cells, t_s):
+        return self._occupancy.is_free(cells, t_s)
+
+
+def _crossing_walker(t0_s: float = 0.0) -> TimedOccupancy:
+    """A person walking up across y = 0 at 1 m/s, on it at t0 + 1 s, 3 s ahead at 0.1 s."""
+    t = prediction_times(3.0, 0.1)
+    mean = np.stack([np.full(len(t), 0.02), -1.0 + 1.0 * t], axis=1)
+    cov = (0.02 + 0.03 * t)[:, None, None] ** 2 * np.eye(2)
+    return _build(Prediction(t, mean, cov), t0_s=t0_s)
+
+
+def test_the_planner_reads_the_same_intervals_from_the_steps_as_cell_by_cell():
+    from navstack.planning.sipp import interval_table
+
+    for occupancy in (_crossing_walker(2.5), _build(_standing(NOT_ON_A_CELL_M)),
+                      occupancy_from_predictions([], ORIGIN_M, SHAPE, CELL_M)):
+        fast, slow = interval_table(occupancy), interval_table(_CellByCell(occupancy))
+        for a, b in zip(fast, slow, strict=True):
+            assert np.array_equal(a, b)
+
+
+def test_sipp_waits_for_a_walker_crossing_a_corridor_as_space_time_astar_does():
+    from navstack.planning.costmap import Costmap, CostmapConfig
+    from navstack.planning.primitives import MotionConfig
+    from navstack.planning.sipp import SippConfig, SippPlanner
+    from navstack.planning.timed import TimedGoal
+    from tests.navstack.spacetime_astar import spacetime_astar
+
+    costmap = Costmap(ORIGIN_M, SHAPE, CostmapConfig(resolution_m=CELL_M, inscribed_radius_m=0.0,
+                                                     inflation_radius_m=0.0))
+    costmap.occupied[[16, 27], :] = True                  # walls along y = -0.3 and +0.25 m
+    costmap.inflate()
+    occupancy = _crossing_walker()
+    config = SippConfig(dt_s=0.05, motion=MotionConfig(max_speed_m_s=1.0))
+    start_m, goal = (-0.8, 0.0), TimedGoal.fixed((0.8, 0.0), dwell_s=1.0)
+    planner = SippPlanner(config)
+    path = planner.plan(costmap, occupancy, start_m, 0.0, goal)
+    oracle = spacetime_astar(costmap, occupancy, planner.primitives(CELL_M), start_m, 0.0, goal,
+                             config.dt_s, 1.0)
+    assert path.arrival_s == oracle.arrival_s
+    assert path.arrival_s > 1.6 + 0.3                     # 1.6 m at 1 m/s, and a wait
+    assert path.expansions < oracle.expansions / 5
+    t = np.arange(0.0, path.end_s, 5e-4) + 1.7e-4
+    xy = path.position_at(t)
+    cells = np.floor((xy - np.asarray(ORIGIN_M)) / CELL_M).astype(int)[:, ::-1]
+    assert occupancy.is_free(cells, t).all()
+    assert not (costmap.cost[cells[:, 0], cells[:, 1]] >= 1.0).any()
