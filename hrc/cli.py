@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 MAX_BELT_SPEED_M_S = 1.0
 MIN_CROSSING_SPEED_M_S = 0.01
 MAX_STOP_S = 3600.0
+ANIMATION_FORMATS = ("gif",)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -249,6 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     show.set_defaults(run=_run_config_show, render=str)
     _add_predict(commands)
     _add_humans(commands)
+    _add_trial(commands)
     return parser
 
 
@@ -322,6 +324,67 @@ def _add_humans(commands: Any) -> None:
     _add_folder_output(playback, "results/playback", robot_config=False)
     playback.set_defaults(run=_run_playback, render=_render_playback,
                           outputs=("playback.json", "fig_playback.png"))
+
+
+TRIAL_DESCRIPTION = (
+    "One trial of the paper's HRC study on the full navstack: a person replays eight recorded "
+    "motions (drawn by --seed) between four goals on both sides of a rail line while the "
+    "robot - 'free' (Rob@Work 3 with Algorithm 1 and the belt EKF) or 'linear' (a carriage "
+    "on the rail) - makes six deliveries on that line, each held 15 s. The robot sees her "
+    "with its laser (or exactly, --person-tracking truth), predicts her (--predictor, MPS by "
+    "default) every 0.5 s, plans in time with SIPP around the prediction and stops when she "
+    "comes within the ISO/TS 15066 protective distance; she pauses when it is in her way. "
+    "--surface moving runs the belt of the workspace file. Prints the trial's figures "
+    "(times in s, distances in m); --out writes trial.json.")
+
+
+def _add_trial(commands: Any) -> None:
+    from hrc.experiments.shared_workspace import PERSON_TRACKING, ROBOTS, SURFACES
+
+    trial = commands.add_parser("trial", help="one shared-workspace trial: a person and a "
+                                              "free or linear-axis robot (SIPP, MPS, safety)",
+                                description=TRIAL_DESCRIPTION)
+    trial.add_argument("--robot", choices=ROBOTS, default="free",
+                       help="free: Rob@Work 3 on its swerve wheels (default); linear: a "
+                            "carriage on the workspace's rail")
+    trial.add_argument("--surface", choices=SURFACES, default="static",
+                       help="static: the belt stopped, as in the paper's study (default); "
+                            "moving: the belt runs at 78.9 mm/s")
+    trial.add_argument("--predictor", default="mps", metavar="NAME",
+                       help="human motion predictor, one of `hrc predict evaluate`'s "
+                            "(default mps)")
+    trial.add_argument("--person-tracking", choices=PERSON_TRACKING, default="laser",
+                       help="laser: her track from the robot's scans (default); truth: her "
+                            "true positions, like a motion capture")
+    trial.add_argument("--workspace", type=Path, default=None, metavar="FILE.toml",
+                       help="workspace file (default data/layouts/hrc_workstation.toml)")
+    _add_seed(trial, "the person's motions, the sensors and the world")
+    trial.add_argument("--out", type=Path, default=None, metavar="DIR",
+                       help="write trial.json (the figures) there (default: print only)")
+    _add_output(trial)
+    trial.add_argument("--animate", type=_output_file, default=None, metavar="FILE.gif",
+                       help="save an animation of the trial (5x real time, 10 frames/s)")
+    trial.set_defaults(run=_run_trial, outputs=("trial.json",))
+
+
+def _run_trial(args: argparse.Namespace) -> dict[str, Any]:
+    from hrc.experiments.shared_workspace import SharedWorkspaceRun, TrialSpec
+
+    spec = TrialSpec(robot=args.robot, surface=args.surface, predictor=args.predictor,
+                     person_tracking=args.person_tracking, seed=args.seed,
+                     workspace_path=str(args.workspace or ""))
+    run = SharedWorkspaceRun(spec, _load_config(args.config))
+    run.run()
+    metrics = run.metrics()
+    if args.out is not None:
+        from hrc.io import atomic_write_json
+
+        atomic_write_json(args.out / "trial.json", metrics)
+    if args.plot:
+        _plots().plot_trial(run, args.plot)
+    if args.animate:
+        _plots().animate_trial(run, args.animate)
+    return metrics
 
 
 def _run_predict_evaluate(args: argparse.Namespace) -> dict[str, Any]:
@@ -644,7 +707,8 @@ def prepare_outputs(args: argparse.Namespace) -> None:
     """Create or check every output location of the command before any work is done: the
     --out folder with the files the command writes there, and the --plot file."""
     checks = (("out", lambda path: ensure_output_dir(path, getattr(args, "outputs", ()))),
-              ("plot", lambda path: ensure_output_file(path, PLOT_FORMATS)))
+              ("plot", lambda path: ensure_output_file(path, PLOT_FORMATS)),
+              ("animate", lambda path: ensure_output_file(path, ANIMATION_FORMATS)))
     for option, check in checks:
         if getattr(args, option, None) is None:
             continue

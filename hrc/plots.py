@@ -354,3 +354,103 @@ def plot_playback(result: dict, path: str | Path) -> None:
                  title=f"{metrics['trials']} trials of {metrics['motions_per_trial']} motions")
     ax_speed.legend(fontsize=8)
     _save(fig, path)
+
+
+def _draw_workstation(ax: plt.Axes, layout) -> None:
+    """Walls, fixtures and columns, and the belt, top-down in W."""
+    ax.fill(*layout.belt_polygon_w().T, color="tab:orange", alpha=0.12, label="belt")
+    for wall in layout.walls:
+        ax.plot(*np.asarray(wall.points).T, color="0.3", lw=2)
+    for box in layout.boxes:
+        ax.fill(*box.corners_w.T, color="0.75")
+
+
+def _trial_map(ax: plt.Axes, run) -> None:
+    ws = run.workspace
+    _draw_workstation(ax, ws.layout)
+    rail = np.array([ws.rail.position_w(0.0), ws.rail.position_w(ws.rail.length_m)])
+    ax.plot(*rail.T, color="k", ls="--", lw=1, label="rail line")
+    goals = np.array([g.position_w for g in ws.layout.human_goals])
+    ax.scatter(*goals.T, marker="*", s=120, color="tab:pink", zorder=5, label="her goals")
+    robot_goals = np.array([ws.goal_w(g, 0.0) for g in ws.robot_goals])
+    ax.scatter(*robot_goals.T, marker="s", s=40, color="tab:blue", zorder=5,
+               label="deliveries")
+    points = np.vstack([np.asarray(w.points) for w in ws.layout.walls])
+    lower, upper = points.min(axis=0) - 0.5, points.max(axis=0) + 1.0
+    ax.set(xlim=(lower[0], upper[0]), ylim=(lower[1], upper[1]), aspect="equal",
+           xlabel="x_W (m)", ylabel="y_W (m)")
+
+
+def plot_trial(run, path: str | Path) -> None:
+    """A shared-workspace trial: both paths over the workstation with the safety stops
+    marked, and her gap to the robot's footprint against time with the protective distance
+    S_p and the stops shaded."""
+    log, m = run.log, run.metrics()
+    t = np.asarray(log.t_s)
+    robot, person = np.asarray(log.robot_xy_w), np.asarray(log.person_xy_w)
+    fig, (ax_map, ax_gap) = plt.subplots(1, 2, figsize=(14, 5.5),
+                                         gridspec_kw={"width_ratios": [1.1, 1]})
+    _trial_map(ax_map, run)
+    ax_map.plot(*person.T, color="tab:pink", lw=0.8, label="person")
+    ax_map.plot(*robot.T, color="tab:blue", lw=1.2, label=f"robot ({m['robot']})")
+    starts = [s.t_start_s for s in run.monitor.stops]
+    if starts:
+        at = robot[np.searchsorted(t, starts).clip(0, len(t) - 1)]
+        ax_map.scatter(*at.T, marker="x", s=60, color="tab:red", zorder=6,
+                       label="safety stops")
+    ax_map.legend(fontsize=7, loc="lower center", ncol=3)
+    ax_map.set_title(f"seed {m['seed']}, {m['surface']} floor, {m['person_tracking']} "
+                     f"tracking: {m['outcome']}")
+    ax_gap.plot(t, log.gap_m, color="k", lw=1, label="gap footprint - her body (truth)")
+    ax_gap.plot(t, log.protective_m, color="tab:red", lw=1, label="S_p (monitor)")
+    _shade(ax_gap, t, np.asarray(log.stopped), "safety stop")
+    gaps = np.asarray(log.gap_m)
+    top = float(np.max(gaps[np.isfinite(gaps)], initial=4.0))
+    ax_gap.set(xlabel="t (s)", ylabel="m (inf once she has left)", ylim=(0.0, top + 0.2),
+               title=f"robot {_fmt_s(m['robot_task_time_s'])}, person "
+                     f"{_fmt_s(m['human_task_time_s'])}, {m['safety_stops']} stops, "
+                     f"{m['collisions']} collisions")
+    ax_gap.legend(fontsize=8, loc="upper right")
+    _save(fig, path)
+
+
+def _fmt_s(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f} s"
+
+
+def animate_trial(run, path: str | Path, fps: int = 10, speed_up: float = 5.0) -> None:
+    """A GIF of the trial, top-down: the robot's footprint (red while stopped) and her body,
+    ``speed_up`` times real time at ``fps`` frames per second (matplotlib's Pillow writer)."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.patches import Circle, Polygon
+
+    log = run.log
+    t = np.asarray(log.t_s)
+    robot, person = np.asarray(log.robot_xy_w), np.asarray(log.person_xy_w)
+    heading = run.workspace.rail.carriage_heading_rad
+    footprint_r = run.loop.config.geometry.footprint_r
+    frames = np.searchsorted(t, np.arange(t[0], t[-1], speed_up / fps)).clip(0, len(t) - 1)
+    fig, ax = plt.subplots(figsize=(7, 5.5))
+    _trial_map(ax, run)
+    body = Polygon(np.zeros((4, 2)), closed=True, fc="tab:blue", alpha=0.6)
+    her = Circle((0.0, 0.0), run.trial.playback.radius_m, fc="tab:pink", alpha=0.8)
+    ax.add_patch(body)
+    ax.add_patch(her)
+    trail, = ax.plot([], [], color="tab:blue", lw=0.8)
+    title = ax.set_title("")
+
+    def draw(k: int):
+        pose = np.array([[robot[k, 0], robot[k, 1], heading]])
+        body.set_xy(points_in_world(pose, footprint_r)[0])
+        body.set_facecolor("tab:red" if log.stopped[k] else "tab:blue")
+        her.center = tuple(person[k])
+        trail.set_data(robot[:k + 1, 0], robot[:k + 1, 1])
+        title.set_text(f"t = {t[k]:5.1f} s")
+        return body, her, trail, title
+
+    animation = FuncAnimation(fig, draw, frames=frames, blit=False)
+    buffer_path = Path(path).with_name(Path(path).name + ".part.gif")
+    animation.save(buffer_path, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    atomic_write_bytes(path, buffer_path.read_bytes())
+    buffer_path.unlink()

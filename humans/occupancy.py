@@ -76,8 +76,9 @@ _STEEPEST = 0.5 * math.pi - 1e-6   # |s| <= 1e6: bounds the rounding of g(s) ~ |
 
 @dataclass(frozen=True)
 class OccupancyConfig(StrictConfig):
-    person_radius_m: float = param(0.25, gt=0.0, le=1.0, unit="m",
-                                   doc="the person's body: a disc of this radius (<= 1 m)")
+    person_radius_m: float = param(0.25, gt=0.0, le=3.0, unit="m",
+                                   doc="the person's body: a disc of this radius, or her body "
+                                       "grown by a robot and a clearance (<= 3 m)")
     n_sigma: float = param(2.0, ge=0.0, le=10.0, doc="uncertainty kept out: the n-sigma ellipse "
                            "of the position (2: 86 % of a Gaussian; 10: all of it)")
     max_sigma_m: float = param(1.5, ge=0.0, le=10.0, unit="m",

@@ -31,7 +31,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import TextIO
+from typing import Protocol, TextIO
 
 import numpy as np
 
@@ -147,12 +147,19 @@ def factory_schedule(config: FactoryConfig, spec: FactorySpec, horizon_s: float,
 # --------------------------------------------------------------------------- environment
 
 
+class Body(Protocol):
+    def circle_w(self) -> np.ndarray:
+        """[[x, y, radius]] (m, W): a person's disc for the laser scanners."""
+        ...
+
+
 @dataclass
 class FactoryEnvironment:
-    """The layout as the laser sees it, plus the worker's disc."""
+    """The layout as the laser sees it, plus a person's disc (the factory's scripted worker,
+    or the shared workspace's playback person)."""
 
     layout: Layout
-    worker: ScriptedWorker | None
+    worker: Body | None
 
     def static_map(self) -> StaticMap:
         return self.layout.static_map()
@@ -172,6 +179,14 @@ def static_costmap(layout: Layout, config: FactoryConfig) -> Costmap:
     lower = (-config.map_margin_m, float(ys.min()) - 0.5)
     upper = (config.map_margin_m, float(ys.max()) + 0.5)
     costmap = Costmap.covering(lower, upper, config.navigator.costmap)
+    mark_layout(costmap, layout)
+    if math.isfinite(layout.downstream_limit_x_b_m):
+        costmap.mark_polygons(_beyond_limit_w(layout, config.map_margin_m)[None])
+    return costmap
+
+
+def mark_layout(costmap: Costmap, layout: Layout) -> None:
+    """Mark the layout's walls (as thick as they are), columns and fixtures as occupied."""
     half = 0.5 * layout.wall_thickness_m
     for wall in layout.walls:
         a, b = wall.points
@@ -181,9 +196,6 @@ def static_costmap(layout: Layout, config: FactoryConfig) -> Costmap:
         costmap.mark_polygons(np.array([[a - normal, b - normal, b + normal, a + normal]]))
     for box in layout.boxes:
         costmap.mark_polygons(box.corners_w[None])
-    if math.isfinite(layout.downstream_limit_x_b_m):
-        costmap.mark_polygons(_beyond_limit_w(layout, config.map_margin_m)[None])
-    return costmap
 
 
 def _beyond_limit_w(layout: Layout, reach_m: float) -> np.ndarray:

@@ -87,6 +87,7 @@ def run_episode(scenario: Scenario, after_cycle: Callable[[], None] | None = Non
 
 _REGISTRY: dict[str, tuple[str, str]] = {
     "factory": ("hrc.experiments.factory", "FactoryRun"),
+    "shared_workspace": ("hrc.experiments.shared_workspace", "SharedWorkspaceRun"),
 }
 
 

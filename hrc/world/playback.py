@@ -12,7 +12,10 @@ p_0 (where she is) .. p_M along that path,
 
 so a robot standing on or near her path stops her and she resumes when it has gone, while a
 robot close behind her (her path leads away from it) does not freeze her. While blocked tau
-stands still, ``paused_s`` grows by dt and a new pause counts in ``pauses``. While she dwells
+stands still, ``paused_s`` grows by dt and a new pause counts in ``pauses``. A robot that
+stays in her way does not hold her for ever: once a pause has lasted ``patience_s`` she
+squeezes past, blocked only where her path comes within ``squeeze_clearance_m`` of it, until
+it is out of her way at the full clearance. While she dwells
 at a goal (working) and does not depart within the look-ahead she never pauses. Her task time
 is the simulated time until tau reaches the episode's end: the episode duration plus every
 pause. Her path is the trace between its samples, checked at points at most
@@ -45,6 +48,12 @@ class PlaybackConfig(StrictConfig):
     clearance_m: float = param(0.3, ge=0.0, le=5.0, unit="m",
                                doc="she pauses when the robot's footprint comes within this "
                                    "gap of her body on her path over the look-ahead")
+    patience_s: float = param(5.0, gt=0.0, le=600.0, unit="s",
+                              doc="after pausing this long she squeezes past, keeping only "
+                                  "squeeze_clearance_m (<= 10 min)")
+    squeeze_clearance_m: float = param(0.05, ge=0.0, le=5.0, unit="m",
+                                       doc="the gap she keeps when she squeezes past a robot "
+                                           "in her way (0: she brushes it)")
 
 
 def _densified(points_w: FloatArray, step_m: float) -> FloatArray:
@@ -70,6 +79,8 @@ class PlaybackPerson:
         self.paused_s = 0.0
         self.pauses = 0
         self.paused = False
+        self._pause_s = 0.0                  # how long the current pause has lasted
+        self.squeezing = False
 
     @property
     def position_w(self) -> FloatArray:
@@ -95,10 +106,11 @@ class PlaybackPerson:
         W, or None when there is no robot."""
         if self.done:
             return
-        blocked = robot_footprint_w is not None and self._blocked(
+        blocked = robot_footprint_w is not None and self._still_blocked(
             np.asarray(robot_footprint_w, float))
         if blocked:
             self.pauses += not self.paused
+            self._pause_s = self._pause_s + dt_s if self.paused else dt_s
             self.paused = True
             self.paused_s += dt_s
             self.elapsed_s += dt_s
@@ -110,6 +122,17 @@ class PlaybackPerson:
         else:
             self.progress_s += dt_s
             self.elapsed_s += dt_s
+
+    def _still_blocked(self, footprint_w: FloatArray) -> bool:
+        """Blocked at ``clearance_m``; once a pause has lasted ``patience_s`` she squeezes
+        past, blocked only at ``squeeze_clearance_m``, until the robot is out of her way."""
+        c = self.config
+        if not self._blocked(footprint_w, c.clearance_m):
+            self.squeezing = False
+            return False
+        if self.paused and self._pause_s >= c.patience_s - 1e-9:
+            self.squeezing = True
+        return not self.squeezing or self._blocked(footprint_w, c.squeeze_clearance_m)
 
     def _walks_within_look_ahead(self) -> bool:
         """Whether she walks at some time in [tau, tau + look_ahead_s]."""
@@ -128,7 +151,7 @@ class PlaybackPerson:
     def _gap_m(self, footprint_w: FloatArray, point_w: FloatArray) -> float:
         return point_polygon_distance_m(footprint_w, point_w) - self.config.radius_m
 
-    def _blocked(self, footprint_w: FloatArray) -> bool:
+    def _blocked(self, footprint_w: FloatArray, clearance_m: float) -> bool:
         """min_{m >= 1} gap(p_m) < min(clearance, gap(p_0)), with the exact gaps computed
         only where a cheap lower bound (the footprint's bounding circle) cannot decide."""
         if not self._walks_within_look_ahead():
@@ -137,9 +160,9 @@ class PlaybackPerson:
         centre = footprint_w.mean(axis=0)             # inside the convex footprint
         bound_m = float(np.max(np.hypot(*(footprint_w - centre).T)))
         lower_m = np.hypot(*(path_w - centre).T) - bound_m - self.config.radius_m
-        if lower_m.min() >= self.config.clearance_m:
+        if lower_m.min() >= clearance_m:
             return False
-        threshold_m = min(self.config.clearance_m, self._gap_m(footprint_w, path_w[0]))
+        threshold_m = min(clearance_m, self._gap_m(footprint_w, path_w[0]))
         for m in np.argsort(lower_m[1:], kind="stable") + 1:
             if lower_m[m] >= threshold_m:
                 return False

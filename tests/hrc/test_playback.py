@@ -56,8 +56,11 @@ def test_without_a_robot_in_the_way_she_follows_the_episode_exactly(robot):
     assert person.paused_s == 0.0 and person.pauses == 0
 
 
+PATIENT = PlaybackConfig(patience_s=600.0)      # she never squeezes past
+
+
 def test_a_robot_standing_on_her_path_makes_her_pause_until_it_leaves():
-    person = PlaybackPerson(_line_episode())
+    person = PlaybackPerson(_line_episode(), PATIENT)
     robot = _square(3.0, 0.0)                 # near side at x = 2.7 m
     progress = np.array(_run(person, lambda t: robot if t < 9.0 else None))
     # she stops once her path 1.5 m ahead comes within 0.3 m of her body: x + 1.5 = 2.7 - 0.55
@@ -71,7 +74,7 @@ def test_a_robot_standing_on_her_path_makes_her_pause_until_it_leaves():
 
 
 def test_every_pause_is_counted():
-    person = PlaybackPerson(_line_episode())
+    person = PlaybackPerson(_line_episode(), PATIENT)
     robot = _square(3.0, 0.0)
     _run(person, lambda t: robot if t < 4.0 or 5.0 <= t < 6.0 else None)
     assert person.pauses == 2
@@ -81,7 +84,7 @@ def test_every_pause_is_counted():
 
 @pytest.mark.parametrize(("edge_y_m", "pauses"), [(0.25 + 0.3 + 0.02, 0), (0.25 + 0.3 - 0.02, 1)])
 def test_a_robot_beside_her_path_stops_her_only_within_the_clearance(edge_y_m, pauses):
-    person = PlaybackPerson(_line_episode(), PlaybackConfig(clearance_m=0.3))
+    person = PlaybackPerson(_line_episode(), PlaybackConfig(clearance_m=0.3, patience_s=600.0))
     robot = _square(2.0, edge_y_m + 0.3)
     _run(person, lambda t: robot if t < 12.0 else None)
     assert person.pauses == pauses
@@ -136,3 +139,23 @@ def test_she_replays_a_workstation_episode():
     for w in episode.walks:
         assert np.hypot(*(episode.trajectory.position_at(w.arrive_s)[0]
                           - episode.goals[w.end_goal].xy_m)) < 1e-3
+
+
+def test_after_her_patience_she_squeezes_past_a_robot_beside_her_path():
+    # the robot's edge 0.15 m from her body's edge: inside the 0.3 m clearance, outside the
+    # 0.05 m she keeps when squeezing; it never moves
+    person = PlaybackPerson(_line_episode(), PlaybackConfig(patience_s=3.0))
+    robot = _square(2.0, 0.25 + 0.15 + 0.3)
+    _run(person, lambda t: robot)
+    assert person.done and person.pauses == 1
+    assert person.paused_s == pytest.approx(3.0, abs=DT_S + 1e-9)
+    assert person.task_time_s == pytest.approx(8.0 + 3.0, abs=DT_S + 1e-9)
+
+
+def test_a_robot_on_her_path_holds_her_however_patient():
+    person = PlaybackPerson(_line_episode(), PlaybackConfig(patience_s=1.0))
+    robot = _square(3.0, 0.0)
+    progress = _run(person, lambda t: robot, limit_s=30.0)
+    assert not person.done and person.paused
+    # squeezing, she comes on until her path ahead is 0.05 m from the robot's near side
+    assert progress[-1] == pytest.approx(2.0 + 2.7 - 1.5 - 0.25 - 0.05, abs=0.02)

@@ -7,6 +7,7 @@ import pytest
 
 from hrc.experiments.closed_loop import SimulationConfig
 from hrc.experiments.factory import FactoryConfig, FactorySpec
+from hrc.experiments.shared_workspace import SharedWorkspaceConfig, TrialSpec
 from hrc.scenarios import Scenario, make_scenario, run_episode, scenario_class, scenario_names
 from navstack.config import load_toml
 
@@ -16,6 +17,9 @@ BATCH = load_toml(SimulationConfig, "data/robots/rob_at_work_3_batch.toml")
 SHORT = {
     "factory": lambda seed: (FactorySpec(iterations=1, goal_b_every=0, seed=seed), BATCH,
                              FactoryConfig()),
+    # a minute of the trial, her walks seen exactly
+    "shared_workspace": lambda seed: (TrialSpec(seed=seed, person_tracking="truth"), BATCH,
+                                      SharedWorkspaceConfig(max_duration_s=60.0)),
 }
 SEAM = ("initialize_episode", "before_step", "observe", "act", "after_step", "done",
         "end_episode", "metrics")
@@ -33,7 +37,7 @@ def test_a_scenario_has_the_seam(name):
 
 def _figures(scenario: Scenario) -> dict:
     return {k: v for k, v in scenario.metrics().items()
-            if k not in ("wall_s", "real_time_factor")}
+            if k not in ("wall_s", "real_time_factor", "plan_time_ms")}   # wall clock
 
 
 @pytest.mark.parametrize("name", sorted(SHORT))
