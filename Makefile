@@ -21,6 +21,8 @@ run: $(STAMP)
 		--config data/robots/rob_at_work_3_batch.toml --out $(OUT)/factory_sweep
 	$(BIN)/hrc humans playback --out $(OUT)/playback
 	$(BIN)/hrc predict evaluate --out $(OUT)/predict
+	$(BIN)/hrc trial compare --seeds 0-9 --config data/robots/rob_at_work_3_batch.toml \
+		--out $(OUT)/hrc
 
 test: $(STAMP)
 	$(BIN)/ruff check .
@@ -35,6 +37,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/planning.py
 	$(BIN)/python benchmarks/factory.py
 	$(BIN)/python benchmarks/prediction.py
+	$(BIN)/python benchmarks/sipp.py
+	$(BIN)/python benchmarks/shared_workspace.py
 
 # numba's cache of a compiled kernel is keyed on its own file only: after editing a kernel
 # that another module's kernel calls, drop the caches so that the callers are compiled again

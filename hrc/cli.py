@@ -339,7 +339,7 @@ TRIAL_DESCRIPTION = (
 
 
 def _add_trial(commands: Any) -> None:
-    from hrc.experiments.shared_workspace import PERSON_TRACKING, ROBOTS, SURFACES
+    from hrc.experiments.shared_workspace import ROBOTS
 
     trial = commands.add_parser("trial", help="one shared-workspace trial: a person and a "
                                               "free or linear-axis robot (SIPP, MPS, safety)",
@@ -347,17 +347,7 @@ def _add_trial(commands: Any) -> None:
     trial.add_argument("--robot", choices=ROBOTS, default="free",
                        help="free: Rob@Work 3 on its swerve wheels (default); linear: a "
                             "carriage on the workspace's rail")
-    trial.add_argument("--surface", choices=SURFACES, default="static",
-                       help="static: the belt stopped, as in the paper's study (default); "
-                            "moving: the belt runs at 78.9 mm/s")
-    trial.add_argument("--predictor", default="mps", metavar="NAME",
-                       help="human motion predictor, one of `hrc predict evaluate`'s "
-                            "(default mps)")
-    trial.add_argument("--person-tracking", choices=PERSON_TRACKING, default="laser",
-                       help="laser: her track from the robot's scans (default); truth: her "
-                            "true positions, like a motion capture")
-    trial.add_argument("--workspace", type=Path, default=None, metavar="FILE.toml",
-                       help="workspace file (default data/layouts/hrc_workstation.toml)")
+    _add_trial_options(trial)
     _add_seed(trial, "the person's motions, the sensors and the world")
     trial.add_argument("--out", type=Path, default=None, metavar="DIR",
                        help="write trial.json (the figures) there (default: print only)")
@@ -365,14 +355,75 @@ def _add_trial(commands: Any) -> None:
     trial.add_argument("--animate", type=_output_file, default=None, metavar="FILE.gif",
                        help="save an animation of the trial (5x real time, 10 frames/s)")
     trial.set_defaults(run=_run_trial, outputs=("trial.json",))
+    subcommands = trial.add_subparsers(
+        dest="trial_command", required=False, parser_class=_Parser, title="subcommand",
+        metavar="[compare]", description="optional; its options go after it, e.g. `hrc trial "
+                                         "compare --seeds 0-9` (see `hrc trial compare --help`)")
+    compare = subcommands.add_parser(
+        "compare", help="the paper's comparison: both robots over seeds, beside the paper",
+        description=TRIAL_DESCRIPTION + " `compare` runs one trial of each robot per seed "
+                    "(the same person) on worker processes and prints the mean robot task "
+                    "time, human task time and safety stops beside the paper's. Writes "
+                    "runs/<robot>_seed_<S>.json as each trial ends and comparison.json to "
+                    "--out; a rerun loads the trials run with the same settings and code.")
+    _add_trial_options(compare)
+    _add_seeds_and_workers(compare, "one trial of each robot per seed (default 0-9, the "
+                                    "paper's ten trials)", "trials")
+    _add_folder_output(compare, "results/hrc")
+    compare.set_defaults(run=_run_trial_compare, render=_render_comparison, resumes=True,
+                         outputs=("comparison.json",))
+
+
+def _add_trial_options(p: argparse.ArgumentParser) -> None:
+    """What `hrc trial` and `hrc trial compare` share."""
+    from hrc.experiments.shared_workspace import PERSON_TRACKING, SURFACES
+
+    p.add_argument("--surface", choices=SURFACES, default="static",
+                   help="static: the belt stopped, as in the paper's study (default); "
+                        "moving: the belt runs at 78.9 mm/s")
+    p.add_argument("--predictor", default="mps", metavar="NAME",
+                   help="human motion predictor, one of `hrc predict evaluate`'s (default "
+                        "mps)")
+    p.add_argument("--person-tracking", choices=PERSON_TRACKING, default="laser",
+                   help="laser: her track from the robot's scans (default); truth: her true "
+                        "positions, like a motion capture")
+    p.add_argument("--workspace", type=Path, default=None, metavar="FILE.toml",
+                   help="workspace file (default data/layouts/hrc_workstation.toml)")
+
+
+def _trial_spec(args: argparse.Namespace, **fields: Any):
+    from hrc.experiments.shared_workspace import TrialSpec
+
+    spec = TrialSpec(surface=args.surface, predictor=args.predictor,
+                     person_tracking=args.person_tracking,
+                     workspace_path=str(args.workspace or ""), **fields)
+    spec.validate_choices()
+    return spec
+
+
+def _run_trial_compare(args: argparse.Namespace) -> dict[str, Any]:
+    from hrc.experiments.comparison import run_comparison
+    from hrc.experiments.sweep import parse_seeds
+    from hrc.workspace import check_goals_on_rail, default_workspace_path, load_workspace
+
+    seeds = parse_seeds(args.seeds)
+    spec = _trial_spec(args)
+    config = _load_config(args.config)
+    check_goals_on_rail(load_workspace(args.workspace or default_workspace_path(),
+                                       config.geometry))     # both robots: before any work
+    return run_comparison(seeds, spec, config, args.out, args.workers, progress=sys.stderr)
+
+
+def _render_comparison(summary: dict[str, Any]) -> str:
+    from hrc.experiments.comparison import render_comparison
+
+    return render_comparison(summary)
 
 
 def _run_trial(args: argparse.Namespace) -> dict[str, Any]:
-    from hrc.experiments.shared_workspace import SharedWorkspaceRun, TrialSpec
+    from hrc.experiments.shared_workspace import SharedWorkspaceRun
 
-    spec = TrialSpec(robot=args.robot, surface=args.surface, predictor=args.predictor,
-                     person_tracking=args.person_tracking, seed=args.seed,
-                     workspace_path=str(args.workspace or ""))
+    spec = _trial_spec(args, robot=args.robot, seed=args.seed)
     run = SharedWorkspaceRun(spec, _load_config(args.config))
     run.run()
     metrics = run.metrics()
@@ -469,8 +520,17 @@ def _add_factory(commands: Any) -> None:
     _add_factory_sweep(subcommands)
 
 
-def _add_factory_sweep(subcommands: Any) -> None:
+def _add_seeds_and_workers(p: argparse.ArgumentParser, seeds_help: str, what: str) -> None:
+    """--seeds and --workers of the commands that run many seeds on worker processes."""
     workers = min(64, max(1, os.cpu_count() or 1))
+    p.add_argument("--seeds", default="0-9", metavar="SEEDS",
+                   help=f"{seeds_help}: like 0-29, 3 or 0-4,7,10-12, each 0..{MAX_SEED}")
+    p.add_argument("--workers", type=_count("workers", 1, 64), default=workers, metavar="N",
+                   help=f"{what} at the same time, one process each, 1..64; 1 runs in this "
+                        f"process (default {workers}: the CPUs)")
+
+
+def _add_factory_sweep(subcommands: Any) -> None:
     sweep = subcommands.add_parser(
         "sweep", help="the factory evaluation over many seeds: does the robot stay live?",
         description=FACTORY_DESCRIPTION + " The sweep runs it once per seed, one process per "
@@ -481,13 +541,8 @@ def _add_factory_sweep(subcommands: Any) -> None:
                     "rewritten as each ends) and sweep.json (the totals) to --out. A rerun "
                     "resumes: seeds already run with the same settings and code are loaded, "
                     "not recomputed.")
-    sweep.add_argument("--seeds", default="0-9", metavar="SEEDS",
-                       help="seeds of the belt, the sensors and the worker, one run each: "
-                            f"like 0-29, 3 or 0-4,7,10-12, each 0..{MAX_SEED} (default 0-9)")
-    sweep.add_argument("--workers", type=_count("workers", 1, 64), default=workers,
-                       metavar="N", help="runs at the same time, one process each, 1..64; "
-                                         f"1 runs in this process (default {workers}: the "
-                                         "CPUs)")
+    _add_seeds_and_workers(sweep, "seeds of the belt, the sensors and the worker, one run "
+                                  "each (default 0-9)", "runs")
     _add_factory_options(sweep, iterations=6, goal_b_every=3, out="results/factory_sweep")
     sweep.set_defaults(run=_run_factory_sweep, render=_render_factory_sweep, resumes=True,
                        outputs=("sweep.csv", "sweep.json"))

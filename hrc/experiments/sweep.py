@@ -164,7 +164,7 @@ def run_sweep(seeds: Sequence[int], spec: FactorySpec, config: SimulationConfig,
         atomic_write_bytes(out / "sweep.csv", sweep_csv(done.values()).encode())
         _say(progress, f"[{len(done)}/{len(seeds)}] {_progress_line(record)}")
 
-    _execute(pending, config, factory, used, run_one, finished)
+    run_in_pool(pending, config, factory, used, run_one, finished)
     results = [done[seed] for seed in seeds]
     atomic_write_bytes(out / "sweep.csv", sweep_csv(results).encode())
     totals = sweep_totals(results, {**_settings(spec, factory, workers), **(settings or {})})
@@ -178,9 +178,12 @@ def _settings(spec: FactorySpec, factory: FactoryConfig, workers: int) -> dict[s
             "global_planner": factory.navigator.planner.global_planner, "workers": workers}
 
 
-def _execute(pending: list[FactorySpec], config: SimulationConfig, factory: FactoryConfig,
+def run_in_pool(pending: list[FactorySpec], config: SimulationConfig, factory: FactoryConfig,
              workers: int, run_one: RunOne, on_done: OnDone) -> None:
-    """``run_one`` for every spec, ``on_done(spec, result)`` in this process as each ends."""
+    """``run_one(spec, config, factory)`` for every spec on ``workers`` processes (1: in this
+    process), ``on_done(spec, result)`` in this process as each ends; Ctrl-C or a failed run
+    stops the others. Any spec with a ``seed`` and any third argument will do (the
+    shared-workspace comparison passes its trial configuration)."""
     if workers <= 1:
         for spec in pending:
             on_done(spec, _with_seed_note(spec, partial(run_one, spec, config, factory)))

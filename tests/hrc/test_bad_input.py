@@ -89,6 +89,15 @@ CASES = [
     ("factory sweep --factory-config inverted_stops.toml", "inverted_stops.toml"),
     ("humans playback --data missing_walks", "missing_walks"),
     ("experiment localization --layout missing.toml", "file not found"),
+    # the shared-workspace trial
+    ("trial --robot linear --workspace off_rail.toml",
+     "robot_goals[2]: goal 'D3' at (0, -2.6) m is 0.8 m off the rail"),
+    ("trial --workspace missing.toml", "missing.toml: file not found"),
+    ("trial --predictor nope", "--predictor: expected one of"),
+    ("trial --animate fig.png", "--animate: output file fig.png: expected a name ending in .gif"),
+    ("trial --out afile", "expected a folder, found a file"),
+    ("trial --seed -1", "--seed"),
+    ("trial --robot wheeled", "invalid choice"),
 ]
 
 
