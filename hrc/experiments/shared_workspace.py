@@ -50,7 +50,13 @@ from hrc.experiments.closed_loop import ClosedLoop, RunSpec, SimulationConfig
 from hrc.experiments.factory import FactoryEnvironment, mark_layout
 from hrc.experiments.prediction import layout_goals
 from hrc.experiments.robots import FREE, LinearRobot
-from hrc.workspace import Workspace, check_goals_on_rail, default_workspace_path, load_workspace
+from hrc.workspace import (
+    RobotGoal,
+    Workspace,
+    check_goals_on_rail,
+    default_workspace_path,
+    load_workspace,
+)
 from hrc.world.playback import PlaybackConfig, PlaybackPerson
 from humans.datasets import default_data_path, load_trajectories
 from humans.library import MotionLibrary, TaskConfig, make_episode
@@ -213,15 +219,11 @@ class SharedWorkspaceRun:
         self.costmap = workspace_costmap(ws, grown_footprint(geometry.footprint_r,
                                                              trial.footprint_margin_m),
                                          trial.resolution_m)
-        motion = trial.sipp.motion
-        if spec.robot == "linear":
-            motion = MotionConfig(max_speed_m_s=motion.max_speed_m_s, base="rail",
-                                  reach_cells=motion.reach_cells,
-                                  rail_axis=tuple(float(v) for v in ws.rail.direction_w))
-        planner = SippPlanner(SippConfig(trial.sipp.dt_s, trial.sipp.max_expansions,
-                                         trial.sipp.time_budget_s, motion))
-        self.monitor = SafetyMonitor(geometry.footprint_r, trial.safety)
         axis = None if spec.robot == "free" else tuple(float(v) for v in ws.rail.direction_w)
+        motion = trial.sipp.motion if axis is None else \
+            replace(trial.sipp.motion, base="rail", rail_axis=axis)
+        planner = SippPlanner(replace(trial.sipp, motion=motion))
+        self.monitor = SafetyMonitor(geometry.footprint_r, trial.safety)
         self.executive = DeliveryExecutive(
             [Delivery(g.name, functools.partial(self._timed_goal, g), g.dwell_s)
              for g in ws.robot_goals],
@@ -246,15 +248,15 @@ class SharedWorkspaceRun:
         self.reason = ""
         self.end_s = math.nan
         self.log = TrialLog()
-        self._wall_s = 0.0
+        self.wall_s = 0.0
 
     def _start_pose(self) -> Pose2D:
         start = self.workspace.layout.start_w
         return Pose2D(start.x, start.y, self.workspace.rail.carriage_heading_rad)
 
-    def _timed_goal(self, goal, t_s: float) -> TimedGoal:
-        """A delivery's goal when the robot plans at t_s: fixed in W, or riding the car (the
-        one nearest the workstation's centre) over the next ``max_duration_s``."""
+    def _timed_goal(self, goal: RobotGoal, t_s: float) -> TimedGoal:
+        """A delivery's goal when the robot plans at t_s: fixed in W, or (a goal in I on a
+        running belt) riding the car nearest the workstation's centre for the next 60 s."""
         p_b = self._belt_position_m()
         if goal.frame == "W" or self.spec.surface == "static":
             return TimedGoal.fixed(self.workspace.goal_w(goal, p_b), goal.dwell_s)
@@ -318,7 +320,7 @@ class SharedWorkspaceRun:
         try:
             run_episode(self)
         finally:
-            self._wall_s += time.perf_counter() - began
+            self.wall_s += time.perf_counter() - began
 
     # ------------------------------------------------------------------ perception
 
@@ -454,7 +456,7 @@ def trial_metrics(run: SharedWorkspaceRun) -> dict:
     plans = executive.log.plans
     found = [p for p in plans if p.outcome == "found"]
     sim_s = run.loop.world.t_s
-    wall = run._wall_s
+    wall = run.wall_s
     errors = np.asarray(log.track_error_m)
     robot_done = executive.phase == "done"
     return {
