@@ -119,3 +119,15 @@ def fingerprint(*parts: Any) -> str:
     text = json.dumps({"parts": [asdict(p) for p in parts], "code": code_digest()},
                       sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def stored_record(path: str | Path, stamp: str, fields: dict[str, type]) -> dict | None:
+    """The JSON record at ``path`` if it is readable, has fingerprint ``stamp`` and holds each
+    of ``fields`` with its type; else None (missing, half-written or stale: run it again)."""
+    try:
+        record = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(record, dict) or record.get("fingerprint") != stamp:
+        return None
+    return record if all(isinstance(record.get(k), t) for k, t in fields.items()) else None

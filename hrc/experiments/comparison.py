@@ -15,7 +15,6 @@ statistics (Wilcoxon) and the study files are the study runner's.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -32,7 +31,7 @@ from hrc.experiments.shared_workspace import (
     TrialSpec,
 )
 from hrc.experiments.sweep import format_seeds, run_in_pool
-from hrc.io import atomic_write_json, ensure_output_dir, fingerprint
+from hrc.io import atomic_write_json, ensure_output_dir, fingerprint, stored_record
 
 FIGURES = ("robot_task_time_s", "human_task_time_s", "safety_stops")
 
@@ -48,15 +47,6 @@ def _path(out: Path, spec: TrialSpec) -> Path:
     return out / "runs" / f"{spec.robot}_seed_{spec.seed}.json"
 
 
-def _stored(path: Path, stamp: str) -> dict | None:
-    try:
-        record = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-    ok = isinstance(record, dict) and record.get("fingerprint") == stamp
-    return record["metrics"] if ok and isinstance(record.get("metrics"), dict) else None
-
-
 def run_comparison(seeds: Sequence[int], spec: TrialSpec, config: SimulationConfig,
                    out: Path, workers: int, trial: SharedWorkspaceConfig | None = None,
                    progress: TextIO | None = None) -> dict:
@@ -65,7 +55,8 @@ def run_comparison(seeds: Sequence[int], spec: TrialSpec, config: SimulationConf
     specs = [replace(spec, robot=robot, seed=seed) for seed in sorted(set(seeds))
              for robot in ROBOTS]
     stamps = {s: fingerprint(s, config, trial) for s in specs}
-    done = {s: m for s in specs if (m := _stored(_path(out, s), stamps[s])) is not None}
+    done = {s: r["metrics"] for s in specs
+            if (r := stored_record(_path(out, s), stamps[s], {"metrics": dict})) is not None}
     pending = [s for s in specs if s not in done]
     _say(progress, f"trial compare: {len(specs)} trials (seeds {format_seeds(seeds)}, both "
                    f"robots); {len(done)} loaded from {out / 'runs'}, {len(pending)} to run")

@@ -20,7 +20,6 @@ recomputed, so an interrupted sweep continues where it stopped.
 
 from __future__ import annotations
 
-import json
 import re
 import signal
 from collections import Counter
@@ -34,7 +33,13 @@ from typing import Any, TextIO
 from hrc.errors import UserError
 from hrc.experiments.closed_loop import MAX_SEED, SimulationConfig
 from hrc.experiments.factory import FactoryConfig, FactorySpec, run_factory
-from hrc.io import atomic_write_bytes, atomic_write_json, ensure_output_dir, fingerprint
+from hrc.io import (
+    atomic_write_bytes,
+    atomic_write_json,
+    ensure_output_dir,
+    fingerprint,
+    stored_record,
+)
 
 MAX_SEEDS = 10_000
 SEEDS_EXAMPLE = "0-29, 3 or 0-4,7,10-12"
@@ -115,19 +120,6 @@ def _run_path(out: Path, seed: int) -> Path:
     return out / "runs" / f"seed_{seed}.json"
 
 
-def _load_stored(path: Path, stamp: str) -> dict | None:
-    """The stored run at ``path`` if it is readable and has fingerprint ``stamp``."""
-    try:
-        stored = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None         # missing, unreadable or half-written: recompute and overwrite
-    if not isinstance(stored, dict) or stored.get("fingerprint") != stamp:
-        return None
-    if not isinstance(stored.get("metrics"), dict) or not isinstance(stored.get("rows"), list):
-        return None
-    return stored
-
-
 # --------------------------------------------------------------------------- the sweep
 
 
@@ -149,7 +141,8 @@ def run_sweep(seeds: Sequence[int], spec: FactorySpec, config: SimulationConfig,
     specs = {seed: replace(spec, seed=seed) for seed in seeds}
     stamps = {seed: fingerprint(s, config, factory) for seed, s in specs.items()}
     done = {seed: stored for seed in seeds
-            if (stored := _load_stored(_run_path(out, seed), stamps[seed])) is not None}
+            if (stored := stored_record(_run_path(out, seed), stamps[seed],
+                                        {"metrics": dict, "rows": list})) is not None}
     pending = [specs[seed] for seed in seeds if seed not in done]
     used = min(workers, max(1, len(pending)))
     _say(progress, f"factory sweep: {len(seeds)} seeds ({format_seeds(seeds)}); {len(done)} "
