@@ -12,7 +12,7 @@ from collections.abc import Iterable
 from dataclasses import asdict
 from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -131,3 +131,9 @@ def stored_record(path: str | Path, stamp: str, fields: dict[str, type]) -> dict
     if not isinstance(record, dict) or record.get("fingerprint") != stamp:
         return None
     return record if all(isinstance(record.get(k), t) for k, t in fields.items()) else None
+
+
+def say(progress: TextIO | None, line: str) -> None:
+    """A progress line on ``progress`` (stderr for the CLI), flushed; nothing if None."""
+    if progress is not None:
+        print(line, file=progress, flush=True)

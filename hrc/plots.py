@@ -331,11 +331,7 @@ def plot_playback(result: dict, path: str | Path) -> None:
     histograms of recordings and playback per data set."""
     layout, metrics = result["layout"], result["metrics"]
     fig, (ax_map, ax_speed) = plt.subplots(1, 2, figsize=(12, 5))
-    for box in layout.boxes:
-        ax_map.fill(*box.corners_w.T, color="0.8")
-    for wall in layout.walls:
-        ax_map.plot(*np.asarray(wall.points).T, color="0.3", lw=2)
-    ax_map.fill(*layout.belt_polygon_w().T, color="tab:orange", alpha=0.15, label="belt")
+    _draw_workstation(ax_map, layout)
     for positions in result["paths"][:5]:
         ax_map.plot(*positions.T, lw=0.8, alpha=0.8)
     goals = np.array([g.position_w for g in layout.human_goals])
@@ -357,12 +353,12 @@ def plot_playback(result: dict, path: str | Path) -> None:
 
 
 def _draw_workstation(ax: plt.Axes, layout) -> None:
-    """Walls, fixtures and columns, and the belt, top-down in W."""
-    ax.fill(*layout.belt_polygon_w().T, color="tab:orange", alpha=0.12, label="belt")
+    """Fixtures and columns, walls, and the belt, top-down in W."""
+    for box in layout.boxes:
+        ax.fill(*box.corners_w.T, color="0.8")
     for wall in layout.walls:
         ax.plot(*np.asarray(wall.points).T, color="0.3", lw=2)
-    for box in layout.boxes:
-        ax.fill(*box.corners_w.T, color="0.75")
+    ax.fill(*layout.belt_polygon_w().T, color="tab:orange", alpha=0.15, label="belt")
 
 
 def _trial_map(ax: plt.Axes, run) -> None:

@@ -244,7 +244,7 @@ class DeliveryExecutive:
             self.phase, self.dwell_started_s = "dwell", obs.t_s
             self.log.arrivals_s.append(obs.t_s)
             return self._dwell(obs)
-        return self._follow(path, obs)
+        return self._follow(path.position_at, obs)
 
     def _arrived(self, path: TimedPath, obs: DeliveryObservation) -> bool:
         goal_xy = self.goal.position_at(obs.t_s) if self.goal is not None else \
@@ -264,8 +264,8 @@ class DeliveryExecutive:
         goal = self.goal
         if goal is None or goal.is_fixed or math.isnan(goal.position_at(obs.t_s)[0]):
             return self._hold(obs.pose_w) if self.path is None else \
-                self._follow(self.path, obs)
-        return self._follow_goal(goal, obs)
+                self._follow(self.path.position_at, obs)
+        return self._follow(goal.position_at, obs)
 
     def _plan(self, obs: DeliveryObservation) -> None:
         self._replan = False
@@ -355,21 +355,21 @@ class DeliveryExecutive:
     # ------------------------------------------------------------------ commands
 
     def _hold(self, pose_w: Pose2D) -> Twist2D:
-        return track(Pose2D(pose_w.x, pose_w.y, self.heading_rad), Twist2D(), pose_w,
+        return self._move(pose_w, np.zeros(2))
+
+    def _move(self, pose_w: Pose2D, velocity_w: np.ndarray) -> Twist2D:
+        """Move at ``velocity_w`` (m/s, W) from where the robot is, its heading held."""
+        return track(Pose2D(pose_w.x, pose_w.y, self.heading_rad),
+                     Twist2D(float(velocity_w[0]), float(velocity_w[1]), 0.0), pose_w,
                      self.tracker)
 
-    def _follow(self, path: TimedPath, obs: DeliveryObservation) -> Twist2D:
+    def _follow(self, position_at: Callable[[float], np.ndarray],
+                obs: DeliveryObservation) -> Twist2D:
+        """Track a reference in W - a timed path, or a moving goal while the robot keeps
+        station on it - with its velocity over the next 0.05 s as the feed-forward (none
+        where the reference ends: a path stays at its end, a goal ceases to exist)."""
         t = obs.t_s
-        here, ahead = path.position_at(t), path.position_at(t + 0.05)
-        velocity = (ahead - here) / 0.05 if t < path.end_s else np.zeros(2)
-        desired = Pose2D(float(here[0]), float(here[1]), self.heading_rad)
-        return track(desired, Twist2D(float(velocity[0]), float(velocity[1]), 0.0),
-                     obs.pose_w, self.tracker)
-
-    def _follow_goal(self, goal: TimedGoal, obs: DeliveryObservation) -> Twist2D:
-        """Station keeping on a moving goal: its position and velocity as the reference."""
-        t = obs.t_s
-        here, ahead = goal.position_at(t), goal.position_at(t + 0.05)
+        here, ahead = position_at(t), position_at(t + 0.05)
         velocity = np.zeros(2) if math.isnan(ahead[0]) else (ahead - here) / 0.05
         desired = Pose2D(float(here[0]), float(here[1]), self.heading_rad)
         return track(desired, Twist2D(float(velocity[0]), float(velocity[1]), 0.0),
@@ -402,10 +402,7 @@ class DeliveryExecutive:
             return None
         if self._step_direction is None or float(best @ self._step_direction) <= 0.99:
             self._step_direction, self._step_since_s = best, obs.t_s
-        velocity = c.make_way_speed_m_s * best
-        return track(Pose2D(obs.pose_w.x, obs.pose_w.y, self.heading_rad),
-                     Twist2D(float(velocity[0]), float(velocity[1]), 0.0), obs.pose_w,
-                     self.tracker)
+        return self._move(obs.pose_w, c.make_way_speed_m_s * best)
 
     def _directions(self) -> list[np.ndarray]:
         """Where the robot can step: both ways along a rail, or 16 headings."""

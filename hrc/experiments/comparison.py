@@ -31,7 +31,7 @@ from hrc.experiments.shared_workspace import (
     TrialSpec,
 )
 from hrc.experiments.sweep import format_seeds, run_in_pool
-from hrc.io import atomic_write_json, ensure_output_dir, fingerprint, stored_record
+from hrc.io import atomic_write_json, ensure_output_dir, fingerprint, say, stored_record
 
 FIGURES = ("robot_task_time_s", "human_task_time_s", "safety_stops")
 
@@ -58,14 +58,14 @@ def run_comparison(seeds: Sequence[int], spec: TrialSpec, config: SimulationConf
     done = {s: r["metrics"] for s in specs
             if (r := stored_record(_path(out, s), stamps[s], {"metrics": dict})) is not None}
     pending = [s for s in specs if s not in done]
-    _say(progress, f"trial compare: {len(specs)} trials (seeds {format_seeds(seeds)}, both "
+    say(progress, f"trial compare: {len(specs)} trials (seeds {format_seeds(seeds)}, both "
                    f"robots); {len(done)} loaded from {out / 'runs'}, {len(pending)} to run")
 
     def finished(s: TrialSpec, metrics: dict) -> None:
         atomic_write_json(_path(out, s), {"fingerprint": stamps[s], "spec": asdict(s),
                                           "metrics": metrics})
         done[s] = metrics
-        _say(progress, f"[{len(done)}/{len(specs)}] {s.robot} seed {s.seed}: "
+        say(progress, f"[{len(done)}/{len(specs)}] {s.robot} seed {s.seed}: "
                        f"{metrics['outcome']}, robot {_s(metrics['robot_task_time_s'])}, "
                        f"person {_s(metrics['human_task_time_s'])}, "
                        f"{metrics['safety_stops']} stops, {metrics['collisions']} collisions")
@@ -126,8 +126,3 @@ def render_comparison(summary: dict) -> str:
 
 def _s(value: float | None) -> str:
     return "-" if value is None else f"{value:.1f} s"
-
-
-def _say(progress: TextIO | None, line: str) -> None:
-    if progress is not None:
-        print(line, file=progress, flush=True)

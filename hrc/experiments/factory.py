@@ -39,7 +39,7 @@ from hrc.experiments.closed_loop import ClosedLoop, RunSpec, SimulationConfig
 from hrc.experiments.localizer import EkfLocalizer
 from hrc.experiments.sensing import line_updates_per_transition
 from hrc.experiments.statistics import mean_sd
-from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz, fingerprint
+from hrc.io import atomic_write_bytes, atomic_write_json, atomic_write_npz, fingerprint, say
 from hrc.layout import Layout, default_layout_path, load_layout
 from hrc.scenarios.base import run_episode
 from hrc.world.worker import ScriptedWorker, WorkerConfig
@@ -668,24 +668,19 @@ def _load_checkpoint(out: Path, stamp: str, progress: TextIO | None) -> FactoryR
     try:
         envelope = pickle.loads(path.read_bytes())
         if envelope["fingerprint"] != stamp:
-            _say(progress, f"[resume] {path} is another run's (other settings or code): "
+            say(progress, f"[resume] {path} is another run's (other settings or code): "
                            f"starting over")
             return None
         run, finished = pickle.loads(envelope["run"]), int(envelope["finished"])
         if not isinstance(run, FactoryRun):
             raise TypeError(f"expected a FactoryRun, found {type(run).__name__}")
     except Exception as err:        # truncated, corrupt, stale: whatever pickle raises
-        _say(progress, f"[resume] {path} cannot be read ({type(err).__name__}: {err}): "
+        say(progress, f"[resume] {path} cannot be read ({type(err).__name__}: {err}): "
                        f"starting over")
         return None
-    _say(progress, f"[resume] after iteration {finished}/{run.spec.iterations} at sim "
+    say(progress, f"[resume] after iteration {finished}/{run.spec.iterations} at sim "
                    f"{run.loop.world.t_s:.0f} s (wall {run.wall_elapsed_s():.0f} s so far)")
     return run
-
-
-def _say(progress: TextIO | None, line: str) -> None:
-    if progress is not None:
-        print(line, file=progress, flush=True)
 
 
 def render_factory(metrics: dict) -> str:

@@ -188,8 +188,7 @@ class RunLog:
         out = {name: np.asarray(values) for name, values in vars(self).items()}
         out["wheel_xy_w"] = points_in_world(out["pose"], geometry.wheel_xy_m)
         out["wheel_on_belt"] = surface.on_belt(out["wheel_xy_w"])
-        footprint = points_in_world(out["pose"], geometry.footprint_r)
-        out["footprint_on_belt"] = surface.on_belt(footprint).any(axis=1)
+        out["footprint_on_belt"] = footprint_on_belt(out["pose"], geometry, surface)
         return out
 
 
@@ -224,9 +223,14 @@ class RailRunLog:
 
     def arrays(self, geometry: SwerveGeometry, surface: Surface) -> dict[str, np.ndarray]:
         out = {name: np.asarray(values) for name, values in vars(self).items()}
-        footprint = points_in_world(out["pose"], geometry.footprint_r)
-        out["footprint_on_belt"] = surface.on_belt(footprint).any(axis=1)
+        out["footprint_on_belt"] = footprint_on_belt(out["pose"], geometry, surface)
         return out
+
+
+def footprint_on_belt(poses: np.ndarray, geometry: SwerveGeometry,
+                      surface: Surface) -> np.ndarray:
+    """At each pose (N, 3), whether a corner of the footprint is on a belt: shape (N,)."""
+    return surface.on_belt(points_in_world(poses, geometry.footprint_r)).any(axis=1)
 
 
 def make_localizer(name: str, config: SimulationConfig, environment: Environment,

@@ -144,11 +144,18 @@ class TrialSpec(RunSpec):
 
 
 @functools.cache
+def motion_library(data: str, goals: tuple) -> MotionLibrary:
+    """The recorded walks of ``data`` retargeted onto ``goals`` (read once per process: the
+    person of every trial and the predictor's fit draw from it)."""
+    return MotionLibrary(load_trajectories(data), goals)
+
+
+@functools.cache
 def fitted_predictor(name: str, data: str, goals: tuple, task: TaskConfig, episodes: int,
                      seed: int) -> Predictor:
     """The predictor fitted on ``episodes`` task episodes of the motion library (cached per
     process: every trial of a study uses the same one)."""
-    library = MotionLibrary(load_trajectories(data), goals)
+    library = motion_library(data, goals)
     rng = np.random.default_rng(seed)
     train = [make_episode(library, task, rng, f"fit-{k}") for k in range(episodes)]
     predictor = make_predictor(name)
@@ -204,8 +211,8 @@ class SharedWorkspaceRun:
         self.layout = ws.layout.with_speed(SpeedSchedule(speed))
         data = spec.data_path or str(default_data_path())
         goals = layout_goals(self.layout)
-        library = MotionLibrary(load_trajectories(data), goals)
-        self.person = PlaybackPerson(make_episode(library, trial.task, rng, "person"),
+        self.person = PlaybackPerson(make_episode(motion_library(data, goals), trial.task,
+                                                  rng, "person"),
                                      trial.playback)
         self.predictor = fitted_predictor(spec.predictor, data, goals, trial.task,
                                           trial.fit_episodes, trial.fit_seed)

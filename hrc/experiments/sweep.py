@@ -38,6 +38,7 @@ from hrc.io import (
     atomic_write_json,
     ensure_output_dir,
     fingerprint,
+    say,
     stored_record,
 )
 
@@ -145,7 +146,7 @@ def run_sweep(seeds: Sequence[int], spec: FactorySpec, config: SimulationConfig,
                                         {"metrics": dict, "rows": list})) is not None}
     pending = [specs[seed] for seed in seeds if seed not in done]
     used = min(workers, max(1, len(pending)))
-    _say(progress, f"factory sweep: {len(seeds)} seeds ({format_seeds(seeds)}); {len(done)} "
+    say(progress, f"factory sweep: {len(seeds)} seeds ({format_seeds(seeds)}); {len(done)} "
                    f"loaded from {out / 'runs'} (same settings and code), {len(pending)} to "
                    f"run on {used} worker{'s' if used > 1 else ''}")
 
@@ -155,7 +156,7 @@ def run_sweep(seeds: Sequence[int], spec: FactorySpec, config: SimulationConfig,
         atomic_write_json(_run_path(out, spec_s.seed), record)
         done[spec_s.seed] = record
         atomic_write_bytes(out / "sweep.csv", sweep_csv(done.values()).encode())
-        _say(progress, f"[{len(done)}/{len(seeds)}] {_progress_line(record)}")
+        say(progress, f"[{len(done)}/{len(seeds)}] {_progress_line(record)}")
 
     run_in_pool(pending, config, factory, used, run_one, finished)
     results = [done[seed] for seed in seeds]
@@ -211,11 +212,6 @@ def _stop_pool(executor: ProcessPoolExecutor, futures: Iterable[Future]) -> None
     for process in list(processes.values()):
         process.terminate()
     executor.shutdown(wait=True, cancel_futures=True)
-
-
-def _say(progress: TextIO | None, line: str) -> None:
-    if progress is not None:
-        print(line, file=progress, flush=True)
 
 
 def _progress_line(record: dict) -> str:

@@ -149,7 +149,45 @@ def tyre_wrench(tyre_model: TyreModel, t_s: float, x: float, y: float, theta: fl
     return (fx, fy), torque
 
 
-class MovingFloorWorld:
+class ChipmunkRobotBody:
+    """What every simulated robot body shares: one pymunk body in its own space, read through
+    chipmunk's C functions (pymunk 7.4's cffi ``lib``), and pickled without those handles.
+    A subclass sets ``body``, ``space`` and ``geometry``, then calls :meth:`_attach_handles`."""
+
+    body: pymunk.Body
+    space: pymunk.Space
+    geometry: SwerveGeometry
+
+    def _attach_handles(self) -> None:
+        self._c_body, self._c_space = _c_handle(self.body), _c_handle(self.space)
+
+    def __getstate__(self) -> dict:
+        """The world's state for pickle (a run's checkpoint): the cffi handles cannot be
+        pickled; pymunk pickles the body and the space, which keeps the body in the space."""
+        state = self.__dict__.copy()
+        del state["_c_body"], state["_c_space"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._attach_handles()
+
+    @property
+    def pose_w(self) -> Pose2D:
+        position = _GET_POSITION(self._c_body)
+        return Pose2D(position.x, position.y,
+                      math.remainder(_GET_ANGLE(self._c_body), 2 * math.pi))
+
+    @property
+    def twist_w(self) -> Twist2D:
+        velocity = _GET_VELOCITY(self._c_body)
+        return Twist2D(velocity.x, velocity.y, _GET_ANGULAR_VELOCITY(self._c_body))
+
+    def footprint_w(self) -> FloatArray:
+        return self.pose_w.transform(self.geometry.footprint_r)
+
+
+class MovingFloorWorld(ChipmunkRobotBody):
     """Ground truth of one robot on a moving floor."""
 
     def __init__(self, config: WorldConfig, geometry: SwerveGeometry, surface: Surface,
@@ -183,36 +221,12 @@ class MovingFloorWorld:
             float(tyres.slip_stiffness_n_s_m),
             float(tyres.friction_coefficient * self._normal_load_n),
             float(tyres.contact_patch_length_m), *surface.belt_arrays)
-        self._c_body, self._c_space = _c_handle(self.body), _c_handle(self.space)
-
-    def __getstate__(self) -> dict:
-        """The world's state for pickle (a run's checkpoint): the cffi handles cannot be
-        pickled; pymunk pickles the body and the space, which keeps the body in the space."""
-        state = self.__dict__.copy()
-        del state["_c_body"], state["_c_space"]
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._c_body, self._c_space = _c_handle(self.body), _c_handle(self.space)
-
-    @property
-    def pose_w(self) -> Pose2D:
-        position = _GET_POSITION(self._c_body)
-        return Pose2D(position.x, position.y,
-                      math.remainder(_GET_ANGLE(self._c_body), 2 * math.pi))
-
-    @property
-    def twist_w(self) -> Twist2D:
-        velocity = _GET_VELOCITY(self._c_body)
-        return Twist2D(velocity.x, velocity.y, _GET_ANGULAR_VELOCITY(self._c_body))
+        self._attach_handles()
 
     def wheel_positions_w(self) -> FloatArray:
         """Contact points (steering axes) in W, shape (4, 2)."""
         return self.pose_w.transform(self.geometry.wheel_xy_m)
 
-    def footprint_w(self) -> FloatArray:
-        return self.pose_w.transform(self.geometry.footprint_r)
 
     def measure_wheels(self) -> WheelStates:
         return self.actuators.measure(self.rng)

@@ -50,19 +50,16 @@ import pymunk
 from hrc.world.actuators import ActuatorConfig, first_order_gain
 from hrc.world.belt_encoder import quantise
 from hrc.world.physics import (
-    _GET_ANGLE,
-    _GET_ANGULAR_VELOCITY,
     _GET_POSITION,
     _GET_VELOCITY,
     _SET_FORCE,
     _SET_TORQUE,
     _SPACE_STEP,
+    ChipmunkRobotBody,
     WorldConfig,
-    _c_handle,
     box_inertia_kg_m2,
 )
 from navstack.config import StrictConfig, param
-from navstack.geometry import FloatArray, Pose2D, Twist2D
 from navstack.rail import AxisEncoderReading, RailAxis, RailCommand, RailControllerConfig
 from navstack.robot import ROB_AT_WORK_3, SwerveGeometry
 
@@ -116,7 +113,7 @@ class RailWorldConfig(StrictConfig):
     encoder: AxisEncoderConfig = AxisEncoderConfig()
 
 
-class RailCarriageWorld:
+class RailCarriageWorld(ChipmunkRobotBody):
     """Ground truth of one carriage on its rail, driven by its motor's speed command."""
 
     def __init__(self, config: RailWorldConfig, geometry: SwerveGeometry, axis: RailAxis,
@@ -145,29 +142,7 @@ class RailCarriageWorld:
         heading = pymunk.GearJoint(static, self.body, start.theta, 1.0)
         self.space.add(self.body, pymunk.Poly(self.body, geometry.footprint_r.tolist()),
                        groove, heading)
-        self._c_body, self._c_space = _c_handle(self.body), _c_handle(self.space)
-
-    def __getstate__(self) -> dict:
-        """The world's state for pickle: pymunk pickles the space, body and joints; the cffi
-        handles cannot be."""
-        state = self.__dict__.copy()
-        del state["_c_body"], state["_c_space"]
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._c_body, self._c_space = _c_handle(self.body), _c_handle(self.space)
-
-    @property
-    def pose_w(self) -> Pose2D:
-        position = _GET_POSITION(self._c_body)
-        return Pose2D(position.x, position.y,
-                      math.remainder(_GET_ANGLE(self._c_body), 2 * math.pi))
-
-    @property
-    def twist_w(self) -> Twist2D:
-        velocity = _GET_VELOCITY(self._c_body)
-        return Twist2D(velocity.x, velocity.y, _GET_ANGULAR_VELOCITY(self._c_body))
+        self._attach_handles()
 
     @property
     def s_m(self) -> float:
@@ -180,9 +155,6 @@ class RailCarriageWorld:
         """True speed of the carriage along u."""
         velocity, (ux, uy) = _GET_VELOCITY(self._c_body), self.axis.direction_w
         return velocity.x * ux + velocity.y * uy
-
-    def footprint_w(self) -> FloatArray:
-        return self.pose_w.transform(self.geometry.footprint_r)
 
     def measure_axis(self) -> AxisEncoderReading:
         """The axis encoder's reading: noisy, the position quantised."""
